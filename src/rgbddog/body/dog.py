@@ -1,0 +1,82 @@
+"""A dog body: skeleton in the common pose, rotations to its stance, skinned mesh.
+
+`make_dog(params)` builds one from shape parameters; the PCA shape model
+(`rgbddog.body.shape_model`) builds one from coefficients. Both give a `Dog`.
+
+Units: metres; body frame x left, y up, z forward; ground at y = 0.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import forward_kinematics, linear_blend_skinning, rest_joints, skinning_matrices
+from .mesh import body_primitives, skinning_weights, template, transfer_template
+from .params import DogParams
+from .skeleton import PARENTS
+from .stance import common_pose, neutral_joints
+
+
+@dataclass(frozen=True, eq=False)
+class Dog:
+    """One dog's body model.
+
+    offsets (43, 3): bone offsets in the common pose (offsets[0] = the root's
+        position in the neutral stance); the FK rest pose.
+    neutral_quats (43, 4): local rotations from the common pose to the stance.
+    vertices_common (V, 3): mesh in the common pose (the LBS rest mesh).
+    faces (F, 3): shared by every dog.
+    weights (V, 43): skinning weights, rows sum to 1, at most 4 non-zero.
+    """
+    name: str
+    offsets: np.ndarray
+    neutral_quats: np.ndarray
+    vertices_common: np.ndarray
+    faces: np.ndarray
+    weights: np.ndarray
+    params: DogParams | None = None
+
+    @functools.cached_property
+    def rest_joints(self) -> np.ndarray:
+        """(43, 3) joints in the common pose."""
+        return rest_joints(self.offsets)
+
+    @functools.cached_property
+    def neutral_joints(self) -> np.ndarray:
+        """(43, 3) joints standing: FK of the neutral rotations."""
+        return forward_kinematics(self.offsets, self.neutral_quats[None], self.offsets[0][None])[0][0]
+
+    @functools.cached_property
+    def neutral_vertices(self) -> np.ndarray:
+        """(V, 3) the standing mesh: LBS of the common mesh by the neutral rotations."""
+        return self.pose(self.neutral_quats[None], self.offsets[0][None])[0]
+
+    @property
+    def bone_lengths(self) -> np.ndarray:
+        """(42,) bone lengths (neutral, no shoulder/ear translation)."""
+        return np.linalg.norm(self.offsets[1:], axis=1)
+
+    def pose(self, quats, root_pos, translations=None) -> np.ndarray:
+        """Skinned mesh (B, V, 3) for local rotations (B, 43, 4) and root positions (B, 3)."""
+        _, transforms = forward_kinematics(self.offsets, quats, root_pos, translations)
+        return linear_blend_skinning(self.vertices_common, self.weights, transforms, self.rest_joints)
+
+
+def make_dog(params: DogParams) -> Dog:
+    """Build the body of a dog from checked parameters (~1 s)."""
+    params = params.validate()
+    X = neutral_joints(params)
+    prims = body_primitives(params, X)
+    verts = transfer_template(prims)
+    weights = skinning_weights(verts, prims, params.withers_height)
+    lift = -verts[:, 1].min()                 # paws touch the ground plane y = 0
+    X = X + [0.0, lift, 0.0]
+    verts = verts + [0.0, lift, 0.0]
+    offsets, quats = common_pose(X)
+    # un-pose the standing mesh into the common pose: invert each vertex's blended transform
+    _, transforms = forward_kinematics(offsets, quats[None], X[0][None])
+    A = np.einsum("vj,jik->vik", weights, skinning_matrices(transforms, rest_joints(offsets))[0])
+    verts_common = np.linalg.solve(A[:, :, :3], (verts - A[:, :, 3])[..., None])[..., 0]
+    return Dog(params.name, offsets, quats, verts_common, template().faces, weights, params)

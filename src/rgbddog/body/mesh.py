@@ -1,0 +1,295 @@
+"""Procedural dog mesh with one topology for every dog, and its skinning weights.
+
+The body is an implicit surface: a smooth union of ~40 tapered, elliptical
+capsules ("primitives") hung on the neutral skeleton (trunk, neck, skull,
+muzzle, ears, leg segments, paws, tail segments). One reference dog is
+meshed once with marching cubes; that mesh is the shared template. A new dog
+gets the template's vertices carried over primitive by primitive (each vertex
+keeps its position along and across the capsules it belongs to) and then
+projected onto the new dog's surface. So every dog has the same vertex count
+and faces, as the paper's "common topology", and the mesh is closed because
+the template is. Skinning weights come from how close a vertex is to each
+primitive; each primitive belongs to the joint that moves it.
+
+Units: metres, body frame x left, y up, z forward (see `rgbddog.body.skeleton`).
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .params import DogParams
+from .skeleton import JOINT_INDEX as J, NUM_JOINTS
+from .stance import neutral_joints
+
+MAX_INFLUENCES = 4
+
+
+@dataclass(frozen=True)
+class Primitives:
+    """P tapered elliptical capsules. Shapes: (P, 3) points, (P, 2) radii (side, up)."""
+    start: np.ndarray
+    end: np.ndarray
+    radii_start: np.ndarray
+    radii_end: np.ndarray
+    side_ref: np.ndarray       # (P, 3) the direction the "side" radius points to
+    joint: np.ndarray          # (P,) joint whose transform moves the primitive
+    blend: float               # smooth-union radius, metres
+
+
+def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: float = 0.1) -> Primitives:
+    """Capsules of a dog in its neutral stance; the list is the same for every dog.
+
+    ear_thickness: ear flap half-thickness / ear length (the template uses fat
+    ears so that marching cubes resolves them; real dogs get thin ones).
+    """
+    X = neutral_joints(p) if X is None else X
+    H = p.withers_height
+    L = p.body_length_ratio * H
+    elbow_h = p.leg_length_ratio * H
+    chest_depth = H - elbow_h
+    chest_w = p.chest_width_ratio * H
+    leg_r = 0.5 * p.leg_thickness_ratio * H
+    bulk = p.bulk
+    rows = []
+    x_ref, z_ref = np.array([1.0, 0, 0]), np.array([0, 0, 1.0])
+
+    def add(joint, a, b, ra, rb, ref=x_ref):
+        rows.append((np.asarray(a, float), np.asarray(b, float), np.asarray(ra, float), np.asarray(rb, float), ref, J[joint]))
+
+    top = H - 0.02 * H
+    half_w = 0.5 * chest_w * bulk
+    chest_cy = top - 0.5 * chest_depth
+    chest_rw = 0.5 * chest_depth * (0.9 + 0.1 * bulk)
+    z_s1, z_s2 = X[J["spine01"], 2], X[J["spine02"], 2]
+    z_front = X[J["lArm"], 2] + 0.04 * L
+    # trunk: fore chest, rib cage, loin and belly (tucked up), hindquarters
+    add("spine02", [0, chest_cy + 0.05 * chest_depth, z_s2 - 0.05 * L], [0, chest_cy + 0.08 * chest_depth, z_front],
+        [0.95 * half_w, chest_rw], [0.7 * half_w, 0.75 * chest_rw])
+    add("spine01", [0, chest_cy, z_s1], [0, chest_cy, z_s2], [half_w, chest_rw], [0.97 * half_w, chest_rw])
+    belly_bottom = (top - 2 * chest_rw) + p.belly_tuck * 0.55 * chest_depth + 0.1 * chest_depth
+    loin_rw = 0.5 * (top - belly_bottom)
+    add("root", [0, top - loin_rw, 0.05 * L], [0, chest_cy, z_s1], [0.8 * half_w, loin_rw], [half_w, chest_rw])
+    croup_rw = max(loin_rw, 0.28 * chest_depth * bulk)
+    add("root", [0, top - 0.9 * croup_rw, -0.07 * L], [0, top - croup_rw, 0.06 * L],
+        [0.85 * half_w, 0.9 * croup_rw], [0.8 * half_w, croup_rw])
+
+    # neck: from the withers to the skull base, thinner towards the head
+    neck_r = 0.5 * p.neck_thickness_ratio * H
+    chain = ("spine02", "neck01", "neck02", "neck03", "neck04", "head")
+    for k in range(5):
+        a, b = X[J[chain[k]]], X[J[chain[k + 1]]]
+        if k == 0:
+            a = a + np.array([0, -0.1 * chest_depth, 0.02 * L])
+        r0 = neck_r * (1.15 - 0.08 * k) * np.sqrt(bulk)
+        r1 = neck_r * (1.15 - 0.08 * (k + 1)) * np.sqrt(bulk)
+        add(chain[k] if k else "spine02", a, b, [0.85 * r0, r0], [0.85 * r1, r1])
+
+    # head: cranium and muzzle along the skull axis
+    skull = p.skull_length_ratio * H
+    head_w = p.head_width_ratio * skull
+    head, nose = X[J["head"]], X[J["nose"]]
+    axis = (nose - head) / np.linalg.norm(nose - head)
+    up = np.cross(axis, x_ref)
+    up /= np.linalg.norm(up)
+    cr = 0.5 * head_w
+    add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + 0.75 * skull * axis + 0.25 * cr * up,
+        [cr, cr], [0.9 * cr, 0.85 * cr])
+    mw = 0.5 * p.muzzle_width_ratio * head_w
+    add("head", head + 0.85 * skull * axis - 0.1 * cr * up, nose - 0.6 * mw * 0.5 * axis,
+        [mw, 0.9 * mw], [0.8 * mw, 0.7 * mw])
+
+    # ears: thin flaps
+    for s in ("l", "r"):
+        base, tip = X[J[f"{s}EarInner"]], X[J[f"{s}EarOuter"]]
+        ear_len = np.linalg.norm(tip - base)
+        add(f"{s}EarInner", base, tip, [0.32 * ear_len, ear_thickness * ear_len], [0.12 * ear_len, 0.7 * ear_thickness * ear_len], z_ref)
+
+    # legs
+    for s in ("l", "r"):
+        jt = lambda n: X[J[f"{s}{n}"]]
+        add(f"{s}Shoulder", jt("Shoulder"), jt("Arm"), [1.2 * leg_r, 1.6 * leg_r], [1.5 * leg_r, 1.7 * leg_r])
+        add(f"{s}Arm", jt("Arm"), jt("Forearm"), [1.5 * leg_r, 1.8 * leg_r], [1.1 * leg_r, 1.3 * leg_r])
+        add(f"{s}Forearm", jt("Forearm"), jt("Wrist"), [1.05 * leg_r, 1.15 * leg_r], [0.8 * leg_r, 0.8 * leg_r])
+        add(f"{s}Wrist", jt("Wrist"), jt("Hand"), [0.8 * leg_r, 0.75 * leg_r], [0.85 * leg_r, 0.8 * leg_r])
+        paw_len = p.paw_size_ratio * H
+        add(f"{s}Hand", jt("Hand") - 0.1 * (jt("Finger") - jt("Hand")), jt("Finger"),
+            [max(0.9 * leg_r, 0.3 * paw_len), 0.32 * paw_len], [max(0.7 * leg_r, 0.22 * paw_len), 0.2 * paw_len])
+        thigh_r = min(2.1 * leg_r * (0.8 + 0.2 * bulk), 0.25 * chest_depth)
+        add(f"{s}Leg", jt("Leg"), jt("LowerLeg"), [thigh_r, 1.6 * thigh_r], [0.6 * thigh_r, 0.85 * thigh_r])
+        add(f"{s}LowerLeg", jt("LowerLeg"), jt("Ankle"), [0.65 * thigh_r, 0.9 * thigh_r], [0.6 * leg_r, 0.65 * leg_r])
+        add(f"{s}Ankle", jt("Ankle"), jt("Foot"), [0.6 * leg_r, 0.62 * leg_r], [0.75 * leg_r, 0.7 * leg_r])
+        add(f"{s}Foot", jt("Foot") - 0.1 * (jt("Toe") - jt("Foot")), jt("Toe"),
+            [max(0.85 * leg_r, 0.28 * paw_len), 0.3 * paw_len], [max(0.65 * leg_r, 0.2 * paw_len), 0.18 * paw_len])
+
+    # tail: tapering segments
+    tail_r = 0.5 * p.tail_thickness_ratio * H
+    names = ("tailBase", "tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd")
+    for k in range(7):
+        r0 = tail_r * (1.0 - 0.1 * k)
+        r1 = tail_r * (1.0 - 0.1 * (k + 1))
+        add(names[k], X[J[names[k]]], X[J[names[k + 1]]], [r0, r0], [r1, r1])
+
+    start, end, ra, rb, ref, joint = (np.array(c) for c in zip(*rows))
+    return Primitives(start, end, ra, rb, ref, joint.astype(np.int64), blend=0.012 * H)
+
+
+def _frames(prims: Primitives):
+    """Per primitive: axis unit vector, length, side and up unit vectors."""
+    axis = prims.end - prims.start
+    length = np.linalg.norm(axis, axis=1)
+    axis = axis / np.maximum(length, 1e-9)[:, None]
+    side = prims.side_ref - np.sum(prims.side_ref * axis, 1, keepdims=True) * axis
+    side /= np.linalg.norm(side, axis=1, keepdims=True)
+    up = np.cross(axis, side)
+    return axis, length, side, up
+
+
+def local_coords(points: np.ndarray, prims: Primitives):
+    """Points (N, 3) in each primitive's frame.
+
+    Returns t (N, P) position along the axis (0 at start, 1 at end, unclamped),
+    and the side / up coordinates divided by the local radii, (N, P) each.
+    """
+    axis, length, side, up = _frames(prims)
+    d = points[:, None, :] - prims.start[None]
+    t = np.einsum("npk,pk->np", d, axis) / np.maximum(length, 1e-9)
+    tc = np.clip(t, 0.0, 1.0)
+    r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
+    return t, np.einsum("npk,pk->np", d, side) / r[..., 0], np.einsum("npk,pk->np", d, up) / r[..., 1]
+
+
+def primitive_fields(points: np.ndarray, prims: Primitives) -> np.ndarray:
+    """Approximate signed distance (N, P) of points to each capsule, metres (<0 inside)."""
+    _, length, _, _ = _frames(prims)
+    t, ls, lu = local_coords(points, prims)
+    tc = np.clip(t, 0.0, 1.0)
+    r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
+    r_cap = r.mean(-1)
+    la = (t - tc) * length / r_cap          # beyond the ends: round caps
+    q = np.sqrt(ls ** 2 + lu ** 2 + la ** 2)
+    return (q - 1.0) * r.min(-1)
+
+
+def body_field(points: np.ndarray, prims: Primitives, chunk: int = 100_000) -> np.ndarray:
+    """Smooth union (log-sum-exp) of all capsules: (N,) approximate signed distance."""
+    out = np.empty(len(points))
+    k = prims.blend
+    for i in range(0, len(points), chunk):
+        f = primitive_fields(points[i:i + chunk], prims)
+        m = f.min(1)
+        out[i:i + chunk] = m - k * np.log(np.exp(-(f - m[:, None]) / k).sum(1))
+    return out
+
+
+def _soft_assign(f: np.ndarray, tau: float, keep: int) -> np.ndarray:
+    """Softmax of -f / tau over primitives, keeping the `keep` largest per row."""
+    z = -(f - f.min(1, keepdims=True)) / tau
+    w = np.exp(z)
+    if keep < w.shape[1]:
+        idx = np.argpartition(-w, keep, axis=1)[:, keep:]
+        np.put_along_axis(w, idx, 0.0, axis=1)
+    return w / w.sum(1, keepdims=True)
+
+
+def skinning_weights(vertices: np.ndarray, prims: Primitives, height: float) -> np.ndarray:
+    """(V, 43) weights, at most 4 joints per vertex, rows summing to 1."""
+    f = primitive_fields(vertices, prims)
+    w_prim = _soft_assign(f, 0.025 * height, keep=f.shape[1])
+    w = np.zeros((len(vertices), NUM_JOINTS))
+    np.add.at(w.T, prims.joint, w_prim.T)
+    idx = np.argpartition(-w, MAX_INFLUENCES, axis=1)[:, MAX_INFLUENCES:]
+    np.put_along_axis(w, idx, 0.0, axis=1)
+    w[w < 1e-3] = 0.0
+    return w / w.sum(1, keepdims=True)
+
+
+@dataclass(frozen=True)
+class Template:
+    """The shared mesh: faces, and each vertex's place relative to the capsules."""
+    faces: np.ndarray          # (F, 3) int
+    vertices: np.ndarray       # (V, 3) the reference dog's neutral mesh
+    t: np.ndarray              # (V, P) coordinates in each primitive (see local_coords)
+    side: np.ndarray
+    up: np.ndarray
+    assign: np.ndarray         # (V, P) how much each primitive carries the vertex
+
+
+TEMPLATE_SPACING = 0.0175     # marching-cubes voxel (m) on the reference dog: ~5k vertices
+
+
+TEMPLATE_ASSET = Path(__file__).resolve().parent.parent / "assets" / "template_mesh.npz"
+
+
+def reference_primitives() -> Primitives:
+    """Capsules of the reference dog that the template is meshed from (fat ears and tail)."""
+    ref = DogParams("template", ear_size_ratio=1.2, tail_thickness_ratio=0.1).validate()
+    return body_primitives(ref, ear_thickness=0.22)
+
+
+def build_template_mesh(spacing: float = TEMPLATE_SPACING) -> tuple[np.ndarray, np.ndarray]:
+    """Marching cubes on the reference dog -> (vertices (V, 3), faces (F, 3)), one closed surface."""
+    from skimage.measure import marching_cubes
+    import trimesh
+
+    prims = reference_primitives()
+    r = np.maximum(prims.radii_start, prims.radii_end).max(1)
+    lo = np.minimum(prims.start, prims.end).min(0) - r.max() - 0.03
+    hi = np.maximum(prims.start, prims.end).max(0) + r.max() + 0.03
+    axes = [lo[i] + spacing * np.arange(int(np.ceil((hi[i] - lo[i]) / spacing)) + 1) for i in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    vol = body_field(grid, prims).reshape(len(axes[0]), len(axes[1]), len(axes[2]))
+    verts, faces, _, _ = marching_cubes(vol, level=0.0, spacing=(spacing,) * 3)
+    mesh = trimesh.Trimesh(verts + lo, faces[:, ::-1], process=True)   # merges duplicate vertices
+    mesh = max(mesh.split(only_watertight=False), key=lambda m: len(m.vertices))
+    mesh.remove_unreferenced_vertices()
+    if mesh.volume < 0:
+        mesh.invert()
+    return _project(np.asarray(mesh.vertices), prims, iterations=3), np.asarray(mesh.faces, dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=1)
+def template() -> Template:
+    """The shared mesh. Read from the packaged asset so that every machine has the
+    same topology (`scripts/build_template.py` rebuilds it); built if missing."""
+    prims = reference_primitives()
+    if TEMPLATE_ASSET.exists():
+        with np.load(TEMPLATE_ASSET, allow_pickle=False) as d:
+            verts, faces = d["vertices"].astype(np.float64), d["faces"].astype(np.int64)
+    else:
+        verts, faces = build_template_mesh()
+    t, side, up = local_coords(verts, prims)
+    assign = _soft_assign(primitive_fields(verts, prims), 0.35 * prims.blend, keep=4)
+    return Template(faces, verts, t, side, up, assign)
+
+
+def _project(points: np.ndarray, prims: Primitives, iterations: int = 4) -> np.ndarray:
+    """Newton steps onto the zero level of `body_field` (gradient by central differences)."""
+    eps = 0.05 * prims.blend
+    offsets = np.vstack([np.eye(3), -np.eye(3)]) * eps
+    for _ in range(iterations):
+        f = body_field(points, prims)
+        fs = body_field((points[:, None, :] + offsets[None]).reshape(-1, 3), prims).reshape(-1, 6)
+        grad = (fs[:, :3] - fs[:, 3:]) / (2 * eps)
+        g2 = np.maximum((grad ** 2).sum(1, keepdims=True), 1e-6)
+        step = f[:, None] * grad / g2
+        # bounded steps keep thin parts (ears, tail tip) from jumping across
+        norm = np.linalg.norm(step, axis=1, keepdims=True)
+        step *= np.minimum(1.0, 2 * prims.blend / np.maximum(norm, 1e-12))
+        points = points - step
+    return points
+
+
+def transfer_template(prims: Primitives, tpl: Template | None = None) -> np.ndarray:
+    """The shared template's vertices placed on another dog's capsules: (V, 3)."""
+    tpl = template() if tpl is None else tpl
+    axis, length, side, up = _frames(prims)
+    tc = np.clip(tpl.t, 0.0, 1.0)
+    r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
+    cand = (prims.start[None] + (tpl.t * length)[..., None] * axis[None]
+            + (tpl.side * r[..., 0])[..., None] * side[None] + (tpl.up * r[..., 1])[..., None] * up[None])
+    verts = np.einsum("vp,vpk->vk", tpl.assign, cand)
+    return _project(verts, prims)

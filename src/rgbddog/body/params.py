@@ -1,0 +1,177 @@
+"""Interpretable dog shape parameters, breed presets and random dogs.
+
+Lengths are metres or ratios to the withers height; angles are degrees in the
+JSON (they are read by people) and converted to radians where used.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+
+class ParamsError(ValueError):
+    """A dog-parameter input that is unknown, malformed or out of range."""
+
+
+# name: (min, max, meaning). Ranges cover toy to giant breeds with margin.
+PARAM_SPECS: dict[str, tuple[float, float, str]] = {
+    "withers_height": (0.15, 0.95, "ground to top of the shoulders, m"),
+    "body_length_ratio": (0.9, 2.2, "point of shoulder to point of buttock / withers height"),
+    "leg_length_ratio": (0.25, 0.65, "ground to elbow / withers height (chest depth is the rest)"),
+    "chest_width_ratio": (0.2, 0.9, "chest width / withers height"),
+    "bulk": (0.7, 1.4, "multiplier of torso girth (lean 0.7 .. heavy 1.4)"),
+    "belly_tuck": (0.0, 1.0, "how far the belly rises behind the chest (0 none, 1 sighthound)"),
+    "leg_thickness_ratio": (0.05, 0.2, "forearm diameter / withers height"),
+    "rear_angulation": (0.0, 1.0, "bend of stifle and hock in the stance"),
+    "paw_size_ratio": (0.08, 0.22, "paw length / withers height"),
+    "neck_length_ratio": (0.2, 0.7, "neck length / withers height"),
+    "neck_thickness_ratio": (0.15, 0.55, "neck diameter / withers height"),
+    "neck_angle_deg": (20.0, 70.0, "neck above horizontal, degrees"),
+    "skull_length_ratio": (0.12, 0.4, "occiput to stop / withers height"),
+    "head_width_ratio": (0.5, 1.3, "skull width / skull length"),
+    "muzzle_ratio": (0.1, 1.3, "muzzle length (stop to nose) / skull length"),
+    "muzzle_width_ratio": (0.35, 1.0, "muzzle width / skull width"),
+    "ear_size_ratio": (0.3, 2.2, "ear length / skull length"),
+    "ear_erect": (0.0, 1.0, "ear carriage: 0 hanging (floppy) .. 1 pricked (erect)"),
+    "tail_length_ratio": (0.05, 1.3, "tail length / withers height"),
+    "tail_thickness_ratio": (0.03, 0.15, "tail root diameter / withers height"),
+    "tail_carriage_deg": (-80.0, 80.0, "tail root angle above horizontal, degrees"),
+    "tail_curl": (0.0, 1.0, "extra upward bend along the tail (1 curls over the back)"),
+}
+PARAM_NAMES = tuple(PARAM_SPECS)
+
+
+@dataclass(frozen=True)
+class DogParams:
+    """One dog's shape; every field is in `PARAM_SPECS`. See `validate`."""
+    name: str
+    withers_height: float = 0.55
+    body_length_ratio: float = 1.15
+    leg_length_ratio: float = 0.5
+    chest_width_ratio: float = 0.42
+    bulk: float = 1.0
+    belly_tuck: float = 0.35
+    leg_thickness_ratio: float = 0.11
+    rear_angulation: float = 0.5
+    paw_size_ratio: float = 0.14
+    neck_length_ratio: float = 0.38
+    neck_thickness_ratio: float = 0.28
+    neck_angle_deg: float = 40.0
+    skull_length_ratio: float = 0.2
+    head_width_ratio: float = 0.8
+    muzzle_ratio: float = 0.85
+    muzzle_width_ratio: float = 0.6
+    ear_size_ratio: float = 0.8
+    ear_erect: float = 0.3
+    tail_length_ratio: float = 0.7
+    tail_thickness_ratio: float = 0.07
+    tail_carriage_deg: float = -20.0
+    tail_curl: float = 0.1
+
+    def validate(self) -> "DogParams":
+        for name, (lo, hi, meaning) in PARAM_SPECS.items():
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise ParamsError(f"parameter '{name}' must be a finite number, got {v!r}")
+            if not lo <= v <= hi:
+                raise ParamsError(f"parameter '{name}' = {v} is out of range [{lo}, {hi}] ({meaning})")
+        if not self.name or not isinstance(self.name, str):
+            raise ParamsError("parameter 'name' must be a non-empty string")
+        return self
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_vector(self) -> np.ndarray:
+        return np.array([getattr(self, n) for n in PARAM_NAMES], dtype=np.float64)
+
+
+def params_from_dict(d: dict) -> DogParams:
+    """Checked construction from a JSON-like dict (missing fields take defaults)."""
+    if not isinstance(d, dict):
+        raise ParamsError("dog parameters must be a JSON object of name: number")
+    known = {f.name for f in fields(DogParams)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ParamsError(f"unknown dog parameter(s) {unknown}; valid ones: name, {', '.join(PARAM_NAMES)}")
+    d = dict(d)
+    d.setdefault("name", "dog")
+    return DogParams(**d).validate()
+
+
+# Breed presets, chosen from breed standards' typical heights and proportions.
+_PRESET_TABLE = {
+    # name: withers, body_len, leg_len, chest_w, bulk, tuck, leg_thick, rear_ang, paw,
+    #       neck_len, neck_thick, neck_ang, skull, head_w, muzzle, muzzle_w, ear_size, ear_erect,
+    #       tail_len, tail_thick, tail_carriage, tail_curl
+    "chihuahua":       (0.20, 1.15, 0.50, 0.50, 0.9, 0.5, 0.11, 0.4, 0.15, 0.40, 0.30, 50, 0.36, 1.05, 0.35, 0.55, 0.95, 1.0, 0.75, 0.08, 25, 0.45),
+    "jack_russell":    (0.30, 1.15, 0.50, 0.42, 1.0, 0.4, 0.12, 0.5, 0.15, 0.40, 0.30, 48, 0.25, 0.80, 0.75, 0.60, 0.45, 0.15, 0.35, 0.08, 60, 0.1),
+    "dachshund":       (0.22, 2.00, 0.28, 0.55, 1.05, 0.25, 0.13, 0.35, 0.17, 0.55, 0.35, 40, 0.32, 0.65, 1.00, 0.50, 0.85, 0.0, 0.95, 0.09, -10, 0.05),
+    "corgi":           (0.28, 1.75, 0.33, 0.58, 1.1, 0.2, 0.14, 0.35, 0.16, 0.45, 0.38, 48, 0.30, 0.85, 0.75, 0.60, 0.75, 1.0, 0.12, 0.10, 0, 0.0),
+    "pug":             (0.30, 1.10, 0.45, 0.60, 1.3, 0.15, 0.14, 0.3, 0.13, 0.25, 0.45, 40, 0.33, 1.10, 0.15, 0.95, 0.40, 0.25, 0.25, 0.09, 60, 1.0),
+    "beagle":          (0.37, 1.15, 0.48, 0.45, 1.05, 0.3, 0.12, 0.5, 0.15, 0.40, 0.32, 45, 0.24, 0.75, 0.90, 0.55, 1.20, 0.0, 0.60, 0.07, 60, 0.15),
+    "basset_hound":    (0.35, 1.80, 0.30, 0.62, 1.2, 0.1, 0.16, 0.3, 0.18, 0.40, 0.40, 35, 0.30, 0.70, 1.00, 0.55, 2.00, 0.0, 0.75, 0.08, 30, 0.1),
+    "bulldog":         (0.37, 1.15, 0.40, 0.80, 1.35, 0.15, 0.18, 0.25, 0.15, 0.25, 0.52, 30, 0.33, 1.25, 0.18, 1.00, 0.40, 0.35, 0.12, 0.08, -30, 0.0),
+    "whippet":         (0.48, 1.05, 0.58, 0.28, 0.75, 0.95, 0.07, 0.8, 0.12, 0.55, 0.20, 45, 0.22, 0.55, 1.05, 0.45, 0.45, 0.5, 0.90, 0.04, -60, 0.25),
+    "greyhound":       (0.72, 1.05, 0.60, 0.27, 0.75, 1.0, 0.065, 0.85, 0.12, 0.55, 0.19, 42, 0.19, 0.55, 1.10, 0.42, 0.40, 0.45, 0.90, 0.035, -70, 0.2),
+    "border_collie":   (0.52, 1.15, 0.52, 0.40, 0.95, 0.4, 0.10, 0.55, 0.14, 0.45, 0.30, 45, 0.21, 0.80, 0.90, 0.55, 0.70, 0.6, 0.75, 0.09, -40, 0.2),
+    "labrador":        (0.57, 1.12, 0.50, 0.45, 1.1, 0.3, 0.12, 0.5, 0.15, 0.42, 0.32, 45, 0.20, 0.85, 0.90, 0.65, 0.75, 0.1, 0.70, 0.09, -15, 0.05),
+    "german_shepherd": (0.62, 1.20, 0.50, 0.40, 1.0, 0.45, 0.11, 1.0, 0.15, 0.45, 0.30, 40, 0.21, 0.75, 0.95, 0.55, 0.85, 1.0, 0.70, 0.09, -55, 0.15),
+    "husky":           (0.56, 1.12, 0.52, 0.42, 1.05, 0.35, 0.11, 0.5, 0.14, 0.42, 0.35, 48, 0.21, 0.85, 0.80, 0.55, 0.60, 1.0, 0.62, 0.13, 50, 0.75),
+    "boxer":           (0.60, 1.02, 0.52, 0.45, 1.05, 0.5, 0.12, 0.45, 0.14, 0.45, 0.32, 50, 0.22, 0.95, 0.35, 0.85, 0.55, 0.3, 0.15, 0.07, 40, 0.0),
+    "dalmatian":       (0.58, 1.10, 0.53, 0.38, 0.95, 0.5, 0.10, 0.55, 0.14, 0.46, 0.28, 45, 0.20, 0.75, 0.95, 0.55, 0.65, 0.05, 0.75, 0.07, -10, 0.2),
+    "poodle":          (0.55, 1.00, 0.55, 0.35, 0.9, 0.55, 0.09, 0.55, 0.13, 0.52, 0.26, 55, 0.21, 0.70, 1.00, 0.50, 0.95, 0.0, 0.45, 0.07, 55, 0.1),
+    "rottweiler":      (0.64, 1.12, 0.50, 0.52, 1.25, 0.25, 0.14, 0.45, 0.15, 0.40, 0.38, 40, 0.22, 1.00, 0.65, 0.75, 0.55, 0.2, 0.20, 0.08, 20, 0.0),
+    "great_dane":      (0.80, 1.05, 0.56, 0.38, 1.0, 0.45, 0.10, 0.55, 0.13, 0.50, 0.28, 50, 0.20, 0.70, 1.00, 0.65, 0.65, 0.2, 0.65, 0.06, -40, 0.1),
+    "saint_bernard":   (0.76, 1.15, 0.48, 0.52, 1.35, 0.1, 0.15, 0.4, 0.16, 0.38, 0.42, 40, 0.24, 1.00, 0.55, 0.80, 0.65, 0.05, 0.70, 0.09, -45, 0.1),
+}
+PRESET_NAMES: tuple[str, ...] = tuple(_PRESET_TABLE)
+
+
+def preset(name: str) -> DogParams:
+    """Parameters of a named breed preset (see `PRESET_NAMES`)."""
+    key = name.strip().lower().replace("-", "_").replace(" ", "_")
+    if key not in _PRESET_TABLE:
+        raise ParamsError(f"unknown breed '{name}'; run 'rgbddog dog list' for the {len(PRESET_NAMES)} presets")
+    return DogParams(key, *_PRESET_TABLE[key]).validate()
+
+
+def random_params(seed: int, name: str | None = None) -> DogParams:
+    """A new plausible dog: a random blend of three presets, perturbed, at a random size.
+
+    Blending presets keeps proportions that go together (short legs with a
+    long back, say); the perturbation (8% of each range) makes it a new dog.
+    """
+    rng = np.random.default_rng(seed)
+    picks = rng.choice(len(PRESET_NAMES), size=3, replace=False)
+    w = rng.dirichlet(np.ones(3))
+    vec = sum(wi * preset(PRESET_NAMES[i]).to_vector() for wi, i in zip(w, picks))
+    lo = np.array([PARAM_SPECS[n][0] for n in PARAM_NAMES])
+    hi = np.array([PARAM_SPECS[n][1] for n in PARAM_NAMES])
+    vec = vec + rng.normal(0.0, 0.08, size=vec.shape) * (hi - lo)
+    vec[0] = math.exp(rng.uniform(math.log(0.2), math.log(0.85)))  # size: log-uniform, toy to giant
+    vec = np.clip(vec, lo, hi)
+    values = {n: round(float(v), 4) for n, v in zip(PARAM_NAMES, vec)}
+    return DogParams(name or f"random_{seed}", **values).validate()
+
+
+def load_params(spec: str) -> DogParams:
+    """A preset name or the path of a params JSON file -> checked parameters."""
+    path = Path(spec)
+    if spec.endswith(".json") or path.is_file():
+        if not path.is_file():
+            raise ParamsError(f"params file '{spec}' not found; give a preset name or an existing JSON file")
+        try:
+            d = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ParamsError(f"params file '{spec}' is not valid JSON ({e}); write it with 'rgbddog dog random'")
+        try:
+            return params_from_dict(d)
+        except TypeError as e:
+            raise ParamsError(f"params file '{spec}': {e}")
+    return preset(spec)

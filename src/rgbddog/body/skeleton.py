@@ -1,0 +1,139 @@
+"""The 43-joint anatomical dog skeleton of RGBD-Dog, in the dataset's joint order.
+
+Body frame used everywhere in `rgbddog.body` (metres, radians): x = the dog's
+left, y = up, z = forward (the direction the dog faces in its neutral stance).
+It is right handed (x = y cross z), y-up like the dataset's Maya-style BVH.
+
+Joint j's local rotation turns the bones from j to its children, as in BVH:
+``G_j = G_parent(j) @ T(offset_j + translation_j) @ R_j``.
+
+Degrees of freedom (DOF)
+------------------------
+The paper counts 95 DOF, 83 without the ears; it does not list them per joint,
+so this table is our choice, written to follow canine anatomy (hinges at the
+elbow and stifle, swing-only tail and toe joints) and to total 95 / 83:
+
+=====================  ========================  =====
+joints                 per joint                 total
+=====================  ========================  =====
+root                   3 rotation + 3 position       6
+spine01, spine02       3 rotation                    6
+l/rShoulder            3 rotation + 3 translation   12
+l/rArm                 3 rotation                    6
+l/rForearm (elbow)     1 (flexion, about x)          2
+l/rWrist (carpus)      2 (flexion x, abduction z)    4
+l/rHand (pastern)      1 (flexion)                   2
+neck01..neck04         3 rotation                   12
+head                   3 rotation                    3
+l/rLeg (hip)           3 rotation                    6
+l/rLowerLeg (stifle)   1 (flexion)                   2
+l/rAnkle (hock)        2 (flexion x, twist y)        4
+l/rFoot (paw)          1 (flexion)                   2
+tailBase, tail1        3 rotation                    6
+tail2..tail6           2 (pitch x, yaw y)           10
+end sites              0 (finger, nose, toes,        0
+                       tailEnd, ear tips)
+-- sum without ears --                              83
+l/rEarInner            3 rotation + 3 translation   12
+=====================  ========================  =====
+                                                    95
+"""
+from __future__ import annotations
+
+import numpy as np
+
+JOINT_NAMES: tuple[str, ...] = (
+    "root", "spine01", "spine02",
+    "lShoulder", "lArm", "lForearm", "lWrist", "lHand", "lFinger",
+    "rShoulder", "rArm", "rForearm", "rWrist", "rHand", "rFinger",
+    "neck01", "neck02", "neck03", "neck04", "head", "nose",
+    "lEarInner", "lEarOuter", "rEarInner", "rEarOuter",
+    "lLeg", "lLowerLeg", "lAnkle", "lFoot", "lToe",
+    "rLeg", "rLowerLeg", "rAnkle", "rFoot", "rToe",
+    "tailBase", "tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd",
+)
+NUM_JOINTS = len(JOINT_NAMES)
+JOINT_INDEX: dict[str, int] = {n: i for i, n in enumerate(JOINT_NAMES)}
+
+_PARENT_NAMES = {
+    "root": None, "spine01": "root", "spine02": "spine01",
+    "lShoulder": "spine02", "lArm": "lShoulder", "lForearm": "lArm",
+    "lWrist": "lForearm", "lHand": "lWrist", "lFinger": "lHand",
+    "rShoulder": "spine02", "rArm": "rShoulder", "rForearm": "rArm",
+    "rWrist": "rForearm", "rHand": "rWrist", "rFinger": "rHand",
+    "neck01": "spine02", "neck02": "neck01", "neck03": "neck02", "neck04": "neck03",
+    "head": "neck04", "nose": "head",
+    "lEarInner": "head", "lEarOuter": "lEarInner", "rEarInner": "head", "rEarOuter": "rEarInner",
+    "lLeg": "root", "lLowerLeg": "lLeg", "lAnkle": "lLowerLeg", "lFoot": "lAnkle", "lToe": "lFoot",
+    "rLeg": "root", "rLowerLeg": "rLeg", "rAnkle": "rLowerLeg", "rFoot": "rAnkle", "rToe": "rFoot",
+    "tailBase": "root", "tail1": "tailBase", "tail2": "tail1", "tail3": "tail2",
+    "tail4": "tail3", "tail5": "tail4", "tail6": "tail5", "tailEnd": "tail6",
+}
+#: parent index of each joint, -1 for the root; parents always precede children.
+PARENTS: np.ndarray = np.array(
+    [-1 if _PARENT_NAMES[n] is None else JOINT_INDEX[_PARENT_NAMES[n]] for n in JOINT_NAMES],
+    dtype=np.int64,
+)
+assert all(PARENTS[j] < j for j in range(NUM_JOINTS))
+
+#: index of each joint's mirror image across the sagittal plane (itself when on the midline).
+MIRROR: np.ndarray = np.array(
+    [JOINT_INDEX.get(("r" + n[1:]) if n.startswith("l") and n[1].isupper() else
+                     ("l" + n[1:]) if n.startswith("r") and n[1].isupper() else n, i)
+     for i, n in enumerate(JOINT_NAMES)],
+    dtype=np.int64,
+)
+#: (left, right) joint index pairs.
+SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(
+    (i, int(MIRROR[i])) for i, n in enumerate(JOINT_NAMES) if MIRROR[i] != i and n.startswith("l")
+)
+
+#: evaluation groups of the paper's tables.
+HEAD_JOINTS = tuple(JOINT_INDEX[n] for n in (
+    "neck01", "neck02", "neck03", "neck04", "head", "nose",
+    "lEarInner", "lEarOuter", "rEarInner", "rEarOuter"))
+TAIL_JOINTS = tuple(range(JOINT_INDEX["tailBase"], NUM_JOINTS))
+BODY_JOINTS = tuple(j for j in range(NUM_JOINTS) if j not in HEAD_JOINTS and j not in TAIL_JOINTS)
+GROUPS: dict[str, tuple[int, ...]] = {
+    "All": tuple(range(NUM_JOINTS)), "Head": HEAD_JOINTS, "Body": BODY_JOINTS, "Tail": TAIL_JOINTS,
+}
+
+#: per-joint fitting weights W1 (supplementary "Joint-specific Weights").
+W1: np.ndarray = np.array(
+    [5, 5, 5, 0.8, 0.5, 0.8, 1, 1, 1, 0.8, 0.5, 0.8, 1, 1, 1,
+     0.8, 0.5, 0.5, 0.8, 1, 1, 0.1, 0, 0.1, 0, 0.8, 1, 1, 1, 1, 0.8, 1, 1, 1, 1,
+     1, 1, 1, 1, 1, 1, 1, 1], dtype=np.float64)
+
+#: joints that carry a translation as well as a rotation (shoulders, ear bases).
+TRANSLATING_JOINTS = tuple(JOINT_INDEX[n] for n in ("lShoulder", "rShoulder", "lEarInner", "rEarInner"))
+EAR_JOINTS = tuple(JOINT_INDEX[n] for n in ("lEarInner", "lEarOuter", "rEarInner", "rEarOuter"))
+
+#: rotation axes each joint may use (body-frame axes at the neutral pose, see module doc).
+ROTATION_AXES: dict[str, str] = {}
+for _n in JOINT_NAMES:
+    _b = _n[1:] if _n[0] in "lr" and _n[1].isupper() else _n
+    ROTATION_AXES[_n] = {
+        "Forearm": "x", "Wrist": "xz", "Hand": "x", "LowerLeg": "x", "Ankle": "xy", "Foot": "x",
+        "Finger": "", "Toe": "", "nose": "", "tailEnd": "", "EarOuter": "",
+        "tail2": "xy", "tail3": "xy", "tail4": "xy", "tail5": "xy", "tail6": "xy",
+    }.get(_b, "xyz")
+
+
+def dof_table() -> dict[str, int]:
+    """Degrees of freedom per joint name (rotation axes + 3 for each translation)."""
+    table = {}
+    for j, n in enumerate(JOINT_NAMES):
+        dof = len(ROTATION_AXES[n])
+        if j == 0 or j in TRANSLATING_JOINTS:
+            dof += 3
+        table[n] = dof
+    return table
+
+
+def bone_lengths(joints: np.ndarray) -> np.ndarray:
+    """Length of the bone from each joint's parent to it.
+
+    joints: (..., 43, 3) positions in metres. Returns (..., 42) for joints 1..42.
+    """
+    joints = np.asarray(joints)
+    return np.linalg.norm(joints[..., 1:, :] - joints[..., PARENTS[1:], :], axis=-1)

@@ -1,0 +1,190 @@
+"""Neutral standing skeleton of a dog from its parameters, and its common pose.
+
+The neutral stance is designed directly as joint positions (body frame: x left,
+y up, z forward; metres; ground at y = 0; root above the origin). The common
+pose, shared by all dogs as in the paper's shape model, gives every chain bone
+a fixed direction (`CANONICAL_DIRS`); `common_pose` finds the bone offsets in
+that pose and the local rotations that bend it into the dog's stance.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .params import DogParams
+from .rotations import matrix_to_quat
+from .skeleton import JOINT_INDEX as J, NUM_JOINTS, PARENTS
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+def _dir(elev_deg: float, back: bool = False) -> np.ndarray:
+    """Unit vector in the sagittal plane, `elev_deg` above horizontal, pointing forward (or back)."""
+    e = math.radians(elev_deg)
+    return np.array([0.0, math.sin(e), -math.cos(e) if back else math.cos(e)])
+
+
+def neutral_joints(p: DogParams) -> np.ndarray:
+    """(43, 3) joint positions of the standing dog, metres, body frame."""
+    H = p.withers_height
+    L = p.body_length_ratio * H                 # point of shoulder .. point of buttock
+    elbow_h = p.leg_length_ratio * H
+    chest_depth = H - elbow_h
+    chest_w = p.chest_width_ratio * H
+    paw_len = p.paw_size_ratio * H
+    paw_h = 0.35 * paw_len                      # pastern/fetlock joint above the ground
+    ang = p.rear_angulation
+    X = np.zeros((NUM_JOINTS, 3))
+
+    def put(name, x, y, z):
+        X[J[name]] = (x, y, z)
+
+    # trunk: root over the pelvis, spine along the topline, a little below the withers
+    z_buttock = -0.12 * L
+    z_point_shoulder = z_buttock + L
+    y_spine = H - 0.1 * chest_depth
+    put("root", 0.0, y_spine - 0.02 * H, 0.0)
+    put("spine01", 0.0, y_spine, 0.45 * z_point_shoulder)
+    put("spine02", 0.0, y_spine, 0.82 * z_point_shoulder)
+
+    for side, s in (("l", 1.0), ("r", -1.0)):
+        # fore leg: scapula top -> point of shoulder -> elbow -> carpus -> fetlock -> toe tip
+        y_arm = elbow_h + 0.45 * chest_depth
+        scap_drop = H - 0.04 * H - y_arm
+        put(f"{side}Shoulder", s * 0.28 * chest_w, H - 0.04 * H, z_point_shoulder - 0.75 * scap_drop)
+        put(f"{side}Arm", s * 0.42 * chest_w, y_arm, z_point_shoulder - 0.05 * L)
+        z_elbow = z_point_shoulder - 0.05 * L - (0.3 + 0.25 * ang) * (y_arm - elbow_h)
+        put(f"{side}Forearm", s * 0.40 * chest_w, elbow_h, z_elbow)
+        y_carpus = max(0.28 * elbow_h, paw_h + 0.25 * paw_len)
+        put(f"{side}Wrist", s * 0.36 * chest_w, y_carpus, z_elbow + 0.02 * H)
+        put(f"{side}Hand", s * 0.36 * chest_w, paw_h, z_elbow + 0.02 * H + 0.25 * (y_carpus - paw_h))
+        put(f"{side}Finger", s * 0.36 * chest_w, 0.12 * paw_len, z_elbow + 0.02 * H + 0.25 * (y_carpus - paw_h) + 0.75 * paw_len)
+
+        # hind leg: hip -> stifle -> hock -> metatarsophalangeal joint -> toe tip
+        hip_w = 0.8 * chest_w
+        y_hip = X[J["root"], 1] - 0.12 * H
+        z_hip = -0.06 * L
+        put(f"{side}Leg", s * 0.38 * hip_w, y_hip, z_hip)
+        y_hock = 0.27 * H * (0.8 + 0.4 * p.leg_length_ratio)
+        y_stifle = 0.5 * (y_hip + y_hock) + 0.05 * H
+        put(f"{side}LowerLeg", s * 0.42 * hip_w, y_stifle, z_hip + (0.12 + 0.1 * ang) * H)
+        z_hock = z_hip - (0.08 + 0.14 * ang) * H
+        put(f"{side}Ankle", s * 0.36 * hip_w, y_hock, z_hock)
+        put(f"{side}Foot", s * 0.36 * hip_w, paw_h, z_hock + (0.02 + 0.03 * (1 - ang)) * H)
+        put(f"{side}Toe", s * 0.36 * hip_w, 0.12 * paw_len, X[J[f"{side}Foot"], 2] + 0.75 * paw_len)
+
+    # neck: four vertebrae-like joints on a gentle curve, ending at the skull base
+    neck_len = p.neck_length_ratio * H
+    base = X[J["spine02"]] + np.array([0.0, 0.06 * H, 0.06 * H])
+    X[J["neck01"]] = base
+    chain = ("neck01", "neck02", "neck03", "neck04", "head")
+    for k in range(1, 5):
+        elev = p.neck_angle_deg + 8.0 - 6.0 * k   # the neck flattens towards the head
+        X[J[chain[k]]] = X[J[chain[k - 1]]] + 0.25 * neck_len * _dir(elev)
+
+    # head: skull axis slopes down from the skull base to the nose
+    skull = p.skull_length_ratio * H
+    muzzle = p.muzzle_ratio * skull
+    head_w = p.head_width_ratio * skull
+    head = X[J["head"]]
+    X[J["nose"]] = head + (skull + muzzle) * _dir(-15.0 + 0.15 * (p.neck_angle_deg - 45.0))
+    for side, s in (("l", 1.0), ("r", -1.0)):
+        ear_base = head + np.array([s * 0.32 * head_w, 0.38 * head_w, 0.15 * skull])
+        X[J[f"{side}EarInner"]] = ear_base
+        ear_len = p.ear_size_ratio * skull
+        # pricked: up, a little out and back; hanging: down beside the cheek
+        a = math.radians(-100.0 + 180.0 * p.ear_erect)   # elevation in the ear's plane
+        ear_dir = _unit([s * (0.25 + 0.35 * math.cos(a) ** 2), math.sin(a), -0.15 + 0.25 * (1 - p.ear_erect)])
+        X[J[f"{side}EarOuter"]] = ear_base + ear_len * ear_dir
+
+    # tail: seven segments from the croup, root angle plus a curl towards the back
+    tail_len = p.tail_length_ratio * H
+    X[J["tailBase"]] = X[J["root"]] + np.array([0.0, 0.0, z_buttock + 0.02 * L])
+    seg_lengths = tail_len * np.linspace(1.25, 0.75, 7) / 7.0
+    elev = p.tail_carriage_deg
+    prev = X[J["tailBase"]]
+    for k, name in enumerate(("tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd")):
+        if k > 0:
+            # hanging tails droop further; curled tails bend up and over
+            elev += 28.0 * p.tail_curl - 4.0 * (1.0 - p.tail_curl) * (elev > -75)
+        X[J[name]] = prev + seg_lengths[k] * _dir(elev, back=True)
+        prev = X[J[name]]
+    return X
+
+
+#: direction of each joint's bone (from its parent) in the common pose, for the
+#: bones that define their parent's rotation; other offsets are free vectors.
+CANONICAL_DIRS: dict[int, np.ndarray] = {}
+_MAIN_CHILD: dict[int, int] = {}
+
+
+def _canon(child: str, d) -> None:
+    c = J[child]
+    CANONICAL_DIRS[c] = _unit(d)
+    _MAIN_CHILD[int(PARENTS[c])] = c
+
+
+_canon("spine02", [0, 0, 1])
+for _n in ("neck01", "neck02", "neck03", "neck04", "head"):
+    _canon(_n, [0, 0.64, 0.77])
+_canon("nose", [0, -0.34, 0.94])
+for _s, _x in (("l", 1.0), ("r", -1.0)):
+    _canon(f"{_s}Arm", [0, -0.8, 0.6])          # scapula
+    _canon(f"{_s}Forearm", [0, -0.85, -0.5])    # humerus, elbow behind the shoulder
+    _canon(f"{_s}Wrist", [0, -1, 0.03])
+    _canon(f"{_s}Hand", [0, -0.97, 0.25])
+    _canon(f"{_s}Finger", [0, -0.3, 0.95])
+    _canon(f"{_s}LowerLeg", [0, -0.75, 0.65])   # femur, stifle in front of the hip
+    _canon(f"{_s}Ankle", [0, -0.75, -0.65])     # tibia, hock behind the stifle
+    _canon(f"{_s}Foot", [0, -1, 0.12])
+    _canon(f"{_s}Toe", [0, -0.3, 0.95])
+    _canon(f"{_s}EarOuter", [_x * 0.6, 0.8, 0])
+for _n in ("tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd"):
+    _canon(_n, [0, -0.34, -0.94])
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotation matrix taking unit vector a onto unit vector b."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1 + 1e-9:  # opposite: half turn about any perpendicular axis
+        axis = _unit(np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0]))
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def common_pose(joints_neutral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split a neutral stance into common-pose offsets and the rotations to the stance.
+
+    joints_neutral (43, 3) -> (offsets (43, 3), neutral_quats (43, 4)) such that
+    ``forward_kinematics(offsets, neutral_quats, joints_neutral[0])`` returns
+    joints_neutral. Each joint's global rotation is the smallest one taking its
+    main child's canonical bone direction onto the stance's; the root keeps
+    identity (the stance is already in the body frame).
+    """
+    X = np.asarray(joints_neutral, dtype=np.float64)
+    glob = np.zeros((NUM_JOINTS, 3, 3))
+    local = np.zeros((NUM_JOINTS, 3, 3))
+    offsets = np.zeros((NUM_JOINTS, 3))
+    offsets[0] = X[0]
+    for j in range(NUM_JOINTS):
+        p = PARENTS[j]
+        g_parent = np.eye(3) if p < 0 else glob[p]
+        if j in _MAIN_CHILD and j != 0:
+            c = _MAIN_CHILD[j]
+            glob[j] = _align(CANONICAL_DIRS[c], _unit(X[c] - X[j]))
+        else:
+            glob[j] = g_parent
+        local[j] = g_parent.T @ glob[j]
+        if p >= 0:
+            bone = X[j] - X[p]
+            if j in CANONICAL_DIRS:
+                offsets[j] = np.linalg.norm(bone) * CANONICAL_DIRS[j]
+            else:
+                offsets[j] = glob[p].T @ bone
+    return offsets, matrix_to_quat(local)
