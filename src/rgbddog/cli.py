@@ -1,2 +1,136 @@
-def main():
-    pass
+"""The `rgbddog` command line.
+
+Every bad input ends in one line on stderr that names the problem and the
+fix, exit code 2, and no file written (outputs go to a temp file, then a rename).
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .errors import InputError
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="rgbddog")
+def cli():
+    """rgbddog: dog skeleton, pose and shape from depth images (after RGBD-Dog, CVPR 2020)."""
+
+
+# ------------------------------------------------------------------ dog
+
+@cli.group()
+def dog():
+    """Procedural dogs: breed presets, random dogs, export, gallery."""
+
+
+@dog.command("list")
+def dog_list():
+    """Print the breed preset names, one per line."""
+    from .body.params import PRESET_NAMES
+    click.echo("\n".join(PRESET_NAMES))
+
+
+@dog.command("random")
+@click.option("--seed", type=int, required=True, help="Random seed: the same seed gives the same dog.")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="Parameters JSON to write.")
+@click.option("--name", default=None, help="Name of the dog (default random_<seed>).")
+def dog_random(seed, out, name):
+    """Write the parameters of a new random dog."""
+    from .body.params import random_params
+    from .io.files import atomic_write_text
+    params = random_params(seed, name)
+    atomic_write_text(out, json.dumps(params.to_dict(), indent=2) + "\n")
+    click.echo(f"wrote {out} ({params.name}, withers {params.withers_height:.2f} m)")
+
+
+@dog.command("export")
+@click.argument("dog_spec", metavar="NAME_OR_PARAMS_JSON")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Folder to write into.")
+def dog_export(dog_spec, out_dir):
+    """Write DIR/<name>.obj (neutral mesh), .bvh (neutral skeleton) and .npz (faces, weights, parents...)."""
+    from .body.dog import make_dog
+    from .body.params import load_params
+    from .io.export import export_dog
+    dog = make_dog(load_params(dog_spec))
+    for path in export_dog(dog, Path(out_dir)):
+        click.echo(f"wrote {path}")
+
+
+@dog.command("gallery")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="PNG to write.")
+def dog_gallery(out):
+    """Draw every breed preset, shaded, side by side."""
+    from .body.dog import make_dog
+    from .body.params import PRESET_NAMES, preset
+    from .io.files import atomic_write
+    from .viz.gallery import gallery_png
+    if not out.lower().endswith(".png"):
+        raise InputError(f"--out '{out}' must be a .png file")
+    dogs = []
+    with click.progressbar(PRESET_NAMES, label="building dogs", file=sys.stderr) as names:
+        for name in names:
+            dogs.append(make_dog(preset(name)))
+    png = gallery_png(dogs)
+    atomic_write(out, lambda f: f.write(png))
+    click.echo(f"wrote {out}")
+
+
+# ------------------------------------------------------------------ shape model
+
+@cli.group("shape-model")
+def shape_model():
+    """PCA shape model over dogs (mesh, bone offsets, neutral rotations)."""
+
+
+@shape_model.command("build")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="Model file to write (.npz).")
+@click.option("--random", "n_random", type=int, default=0, show_default=True,
+              help="Random dogs to add to the breed presets.")
+@click.option("--seed", type=int, default=0, show_default=True, help="First seed of the random dogs.")
+def shape_model_build(out, n_random, seed):
+    """Build the model from every breed preset (plus random dogs)."""
+    from .body.dog import make_dog
+    from .body.params import PRESET_NAMES, preset, random_params
+    from .body.shape_model import build_shape_model
+    if not out.endswith(".npz"):
+        raise InputError(f"--out '{out}' must end in .npz")
+    if n_random < 0:
+        raise InputError("--random must be 0 or more")
+    specs = [preset(n) for n in PRESET_NAMES] + [random_params(seed + i) for i in range(n_random)]
+    dogs = []
+    with click.progressbar(specs, label="building dogs", file=sys.stderr) as items:
+        for p in items:
+            dogs.append(make_dog(p))
+    model = build_shape_model(dogs)
+    model.save(out)
+    var = model.stddevs ** 2
+    click.echo(f"wrote {out}: {len(dogs)} dogs, {len(var)} components, first 4 explain "
+               f"{100 * var[:4].sum() / var.sum():.1f}% of the variance")
+
+
+def main(argv=None):
+    """Entry point: click, with our input errors as one line and exit code 2."""
+    try:
+        cli.main(args=argv, prog_name="rgbddog", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(130)
+    except click.ClickException as e:       # bad options: click's own message
+        e.show()
+        sys.exit(2 if isinstance(e, click.UsageError) else e.exit_code)
+    except InputError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    except OSError as e:                      # cannot read or write a path the user gave
+        click.echo(f"error: {e.strerror or e} ({e.filename}); check the path and its permissions", err=True)
+        sys.exit(2)
+    except SystemExit:
+        raise
+
+
+if __name__ == "__main__":
+    main()

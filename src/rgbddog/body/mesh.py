@@ -78,7 +78,7 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
         [0.85 * half_w, 0.9 * croup_rw], [0.8 * half_w, croup_rw])
 
     # neck: from the withers to the skull base, thinner towards the head
-    neck_r = 0.5 * p.neck_thickness_ratio * H
+    neck_r = 0.42 * p.neck_thickness_ratio * H
     chain = ("spine02", "neck01", "neck02", "neck03", "neck04", "head")
     for k in range(5):
         a, b = X[J[chain[k]]], X[J[chain[k + 1]]]
@@ -95,12 +95,12 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     axis = (nose - head) / np.linalg.norm(nose - head)
     up = np.cross(axis, x_ref)
     up /= np.linalg.norm(up)
-    cr = 0.5 * head_w
+    cr = 0.6 * head_w
     add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + 0.75 * skull * axis + 0.25 * cr * up,
         [cr, cr], [0.9 * cr, 0.85 * cr])
-    mw = 0.5 * p.muzzle_width_ratio * head_w
-    add("head", head + 0.85 * skull * axis - 0.1 * cr * up, nose - 0.6 * mw * 0.5 * axis,
-        [mw, 0.9 * mw], [0.8 * mw, 0.7 * mw])
+    mw = 0.55 * p.muzzle_width_ratio * head_w
+    add("head", head + 0.8 * skull * axis - 0.05 * cr * up, nose - 0.5 * mw * axis,
+        [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
 
     # ears: thin flaps
     for s in ("l", "r"):
@@ -201,7 +201,13 @@ def skinning_weights(vertices: np.ndarray, prims: Primitives, height: float) -> 
     w_prim = _soft_assign(f, 0.025 * height, keep=f.shape[1])
     w = np.zeros((len(vertices), NUM_JOINTS))
     np.add.at(w.T, prims.joint, w_prim.T)
-    idx = np.argpartition(-w, MAX_INFLUENCES, axis=1)[:, MAX_INFLUENCES:]
+    return limit_influences(w)
+
+
+def limit_influences(w: np.ndarray, keep: int = MAX_INFLUENCES) -> np.ndarray:
+    """Keep each vertex's `keep` largest weights (dropping those under 1e-3); rows sum to 1."""
+    w = np.array(w, dtype=np.float64)
+    idx = np.argpartition(-w, keep, axis=1)[:, keep:]
     np.put_along_axis(w, idx, 0.0, axis=1)
     w[w < 1e-3] = 0.0
     return w / w.sum(1, keepdims=True)

@@ -8,13 +8,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 
-class ParamsError(ValueError):
+
+class ParamsError(InputError):
     """A dog-parameter input that is unknown, malformed or out of range."""
 
 
@@ -80,8 +83,9 @@ class DogParams:
                 raise ParamsError(f"parameter '{name}' must be a finite number, got {v!r}")
             if not lo <= v <= hi:
                 raise ParamsError(f"parameter '{name}' = {v} is out of range [{lo}, {hi}] ({meaning})")
-        if not self.name or not isinstance(self.name, str):
-            raise ParamsError("parameter 'name' must be a non-empty string")
+        if not isinstance(self.name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", self.name) or self.name[0] == ".":
+            raise ParamsError(f"parameter 'name' = {self.name!r} must be 1-64 letters, digits, '_', '-' or '.' "
+                              "(it names the exported files)")
         return self
 
     def to_dict(self) -> dict:

@@ -84,7 +84,7 @@ def neutral_joints(p: DogParams) -> np.ndarray:
     chain = ("neck01", "neck02", "neck03", "neck04", "head")
     for k in range(1, 5):
         elev = p.neck_angle_deg + 8.0 - 6.0 * k   # the neck flattens towards the head
-        X[J[chain[k]]] = X[J[chain[k - 1]]] + 0.25 * neck_len * _dir(elev)
+        X[J[chain[k]]] = X[J[chain[k - 1]]] + 0.21 * neck_len * _dir(elev)
 
     # head: skull axis slopes down from the skull base to the nose
     skull = p.skull_length_ratio * H
@@ -93,12 +93,12 @@ def neutral_joints(p: DogParams) -> np.ndarray:
     head = X[J["head"]]
     X[J["nose"]] = head + (skull + muzzle) * _dir(-15.0 + 0.15 * (p.neck_angle_deg - 45.0))
     for side, s in (("l", 1.0), ("r", -1.0)):
-        ear_base = head + np.array([s * 0.32 * head_w, 0.38 * head_w, 0.15 * skull])
+        ear_base = head + np.array([s * 0.5 * head_w, 0.45 * head_w, 0.2 * skull])  # on the cranium (mesh.py)
         X[J[f"{side}EarInner"]] = ear_base
         ear_len = p.ear_size_ratio * skull
         # pricked: up, a little out and back; hanging: down beside the cheek
         a = math.radians(-100.0 + 180.0 * p.ear_erect)   # elevation in the ear's plane
-        ear_dir = _unit([s * (0.25 + 0.35 * math.cos(a) ** 2), math.sin(a), -0.15 + 0.25 * (1 - p.ear_erect)])
+        ear_dir = _unit([s * (0.35 + 0.35 * math.cos(a) ** 2), math.sin(a), -0.15 + 0.25 * (1 - p.ear_erect)])
         X[J[f"{side}EarOuter"]] = ear_base + ear_len * ear_dir
 
     # tail: seven segments from the croup, root angle plus a curl towards the back
@@ -142,7 +142,7 @@ for _s, _x in (("l", 1.0), ("r", -1.0)):
     _canon(f"{_s}Ankle", [0, -0.75, -0.65])     # tibia, hock behind the stifle
     _canon(f"{_s}Foot", [0, -1, 0.12])
     _canon(f"{_s}Toe", [0, -0.3, 0.95])
-    _canon(f"{_s}EarOuter", [_x * 0.6, 0.8, 0])
+    _canon(f"{_s}EarOuter", [_x, 0.1, 0])  # sideways: halfway between pricked and hanging
 for _n in ("tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd"):
     _canon(_n, [0, -0.34, -0.94])
 

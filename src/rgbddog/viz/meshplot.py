@@ -23,6 +23,11 @@ def view_matrix(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     return np.stack([right, up, toward])
 
 
+def project(points, azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    """(N, 3) body-frame points -> (N, 2) orthographic screen coordinates (metres)."""
+    return (np.asarray(points) @ view_matrix(azimuth_deg, elevation_deg).T)[:, :2]
+
+
 def draw_mesh(ax, vertices, faces, azimuth=90.0, elevation=10.0, color=(0.78, 0.62, 0.45),
               offset=(0.0, 0.0), edge=False):
     """Draw a mesh on a 2D matplotlib axis; returns the projected 2D bounds."""

@@ -1,0 +1,262 @@
+"""BVH motion files for the 43-joint dog skeleton.
+
+Conventions, as in the RGBD-Dog dataset: frame 0 is the dog's neutral pose;
+axes are Maya-style (y up), the same as our body frame; rotation channels are
+intrinsic Euler angles in degrees in the order the file gives, per joint.
+
+Our choices, stated because BVH leaves them open:
+- units are metres (`scale` converts files written in cm: scale=0.01);
+- position channels are *added* to a joint's OFFSET; we write the root with
+  OFFSET 0 so its channels are its absolute position, which tools that
+  instead replace the OFFSET read the same way;
+- the shoulders and ear bases carry position channels (their translations);
+- every one of the 43 joints is a JOINT (end joints such as the nose get an
+  ``End Site`` with a zero offset), so all 43 names are in the file.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..body.kinematics import forward_kinematics
+from ..body.rotations import euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
+from ..errors import InputError
+from .files import atomic_write_text
+from ..body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TRANSLATING_JOINTS
+
+
+class BvhError(InputError):
+    """A BVH file that cannot be read as a dog skeleton."""
+
+
+@dataclass(frozen=True)
+class BvhJoint:
+    name: str
+    parent: int
+    offset: np.ndarray          # (3,)
+    channels: tuple[str, ...]   # e.g. ("Xposition", ..., "Zrotation", "Xrotation", "Yrotation")
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Motion of our skeleton, joints in the dataset's order.
+
+    offsets (43, 3), quats (F, 43, 4) local rotations, root_pos (F, 3),
+    translations (F, 43, 3) (shoulders, ear bases), frame_time in seconds.
+    """
+    offsets: np.ndarray
+    quats: np.ndarray
+    root_pos: np.ndarray
+    translations: np.ndarray
+    frame_time: float
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.quats)
+
+    def joints(self) -> np.ndarray:
+        """(F, 43, 3) world joint positions, metres."""
+        return forward_kinematics(self.offsets, self.quats, self.root_pos, self.translations)[0]
+
+
+# ---------------------------------------------------------------- reading
+
+def parse_bvh(text: str, scale: float = 1.0) -> tuple[list[BvhJoint], np.ndarray, float]:
+    """Parse BVH text in its own hierarchy -> (joints, motion (F, C) channel values, frame time)."""
+    tokens = text.split()
+    joints: list[BvhJoint] = []
+    stack: list[int] = []
+    i = 0
+    n = len(tokens)
+
+    def expect(word):
+        nonlocal i
+        if i >= n or tokens[i] != word:
+            raise BvhError(f"BVH: expected '{word}' near token {i} ('{tokens[i] if i < n else 'end of file'}')")
+        i += 1
+
+    if not tokens or tokens[0] != "HIERARCHY":
+        raise BvhError("not a BVH file: it must start with HIERARCHY")
+    i = 1
+    pending = None          # (name, parent) of the joint whose block is open
+    try:
+        while i < n and tokens[i] != "MOTION":
+            tok = tokens[i]
+            if tok in ("ROOT", "JOINT"):
+                pending = (tokens[i + 1], stack[-1] if stack else -1)
+                i += 2
+            elif tok == "End":
+                expect("End"), expect("Site"), expect("{")
+                expect("OFFSET")
+                i += 3
+                expect("}")
+            elif tok == "{":
+                i += 1
+                name, parent = pending
+                expect("OFFSET")
+                off = np.array([float(t) for t in tokens[i:i + 3]]) * scale
+                i += 3
+                channels: tuple[str, ...] = ()
+                if tokens[i] == "CHANNELS":
+                    k = int(tokens[i + 1])
+                    channels = tuple(tokens[i + 2:i + 2 + k])
+                    i += 2 + k
+                joints.append(BvhJoint(name, parent, off, channels))
+                stack.append(len(joints) - 1)
+            elif tok == "}":
+                stack.pop()
+                i += 1
+            else:
+                raise BvhError(f"BVH: unexpected token '{tok}' in HIERARCHY")
+        expect("MOTION")
+        expect("Frames:")
+        frames = int(tokens[i]); i += 1
+        expect("Frame"), expect("Time:")
+        frame_time = float(tokens[i]); i += 1
+        values = np.array(tokens[i:], dtype=np.float64)
+    except (IndexError, ValueError) as e:
+        if isinstance(e, BvhError):
+            raise
+        raise BvhError(f"BVH: malformed file ({e})") from None
+    if stack:
+        raise BvhError("BVH: unbalanced braces in HIERARCHY")
+    n_ch = sum(len(j.channels) for j in joints)
+    if frames < 1 or values.size != frames * n_ch:
+        raise BvhError(f"BVH: MOTION has {values.size} values, expected {frames} frames x {n_ch} channels")
+    return joints, values.reshape(frames, n_ch), frame_time
+
+
+def _local_transforms(joints: list[BvhJoint], values: np.ndarray, scale: float):
+    """Per joint: local rotation (F, 3, 3) and local translation (F, 3) from channels."""
+    F = len(values)
+    rots, trans = [], []
+    col = 0
+    for jt in joints:
+        t = np.broadcast_to(jt.offset, (F, 3)).copy()
+        order, angles = "", []
+        for ch in jt.channels:
+            axis, kind = ch[0].upper(), ch[1:].lower()
+            if kind == "position":
+                t[:, "XYZ".index(axis)] += values[:, col] * scale
+            elif kind == "rotation":
+                order += axis
+                angles.append(values[:, col])
+            else:
+                raise BvhError(f"BVH: unknown channel '{ch}' on joint '{jt.name}'")
+            col += 1
+        if order:
+            if len(order) != 3 or set(order) != set("XYZ"):
+                raise BvhError(f"BVH: joint '{jt.name}' must have 3 rotation channels (has {order})")
+            R = euler_to_matrix(np.stack(angles, -1), order)
+        else:
+            R = np.broadcast_to(np.eye(3), (F, 3, 3))
+        rots.append(R)
+        trans.append(t)
+    return rots, trans
+
+
+def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> Motion:
+    """Read a dog BVH whose joints carry the dataset's 43 names (any offsets: any dog).
+
+    Joints are matched by name; every one of the 43 must be present with the
+    dataset's parent. Extra joints are not allowed (they would change FK).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise BvhError(f"cannot read BVH file '{path}': {e}") from None
+    joints, values, frame_time = parse_bvh(text, scale)
+    names = [j.name for j in joints]
+    missing = [n for n in JOINT_NAMES if n not in names]
+    extra = [n for n in names if n not in JOINT_INDEX]
+    if missing or extra:
+        raise BvhError(f"BVH '{path}' is not the 43-joint dog skeleton: missing {missing[:5]}, extra {extra[:5]}")
+    for jt in joints:
+        want = PARENTS[JOINT_INDEX[jt.name]]
+        got = -1 if jt.parent < 0 else JOINT_INDEX[joints[jt.parent].name]
+        if want != got:
+            raise BvhError(f"BVH '{path}': joint '{jt.name}' has parent "
+                           f"'{joints[jt.parent].name if jt.parent >= 0 else None}', expected '{JOINT_NAMES[want] if want >= 0 else None}'")
+    rots, trans = _local_transforms(joints, values, scale)
+    F = len(values)
+    offsets = np.zeros((NUM_JOINTS, 3))
+    R = np.zeros((F, NUM_JOINTS, 3, 3))
+    T = np.zeros((F, NUM_JOINTS, 3))
+    for k, jt in enumerate(joints):
+        j = JOINT_INDEX[jt.name]
+        offsets[j] = jt.offset
+        R[:, j] = rots[k]
+        T[:, j] = trans[k] - jt.offset
+    root_pos = T[:, 0] + offsets[0]
+    offsets[0] = root_pos[0]  # the neutral (first) frame's root position stands for the rest root
+    translations = T.copy()
+    translations[:, 0] = 0.0
+    return Motion(offsets, matrix_to_quat(R), root_pos, translations, frame_time)
+
+
+# ---------------------------------------------------------------- writing
+
+def _fmt(v, digits: int = 8) -> str:
+    # 8 decimals of a metre / 7 of a degree keep write-then-read within 1e-7 m
+    return " ".join(f"{x:.{digits}f}" for x in v)
+
+
+def bvh_text(motion: Motion, rotation_order: str = "ZXY") -> str:
+    """BVH text for a motion of our skeleton (see the module doc for conventions)."""
+    children = {j: [c for c in range(NUM_JOINTS) if PARENTS[c] == j] for j in range(NUM_JOINTS)}
+    rot_ch = " ".join(f"{a}rotation" for a in rotation_order)
+    pos_ch = "Xposition Yposition Zposition"
+    lines = ["HIERARCHY"]
+
+    def write(j, depth):
+        pad = "\t" * depth
+        kind = "ROOT" if j == 0 else "JOINT"
+        lines.append(f"{pad}{kind} {JOINT_NAMES[j]}")
+        lines.append(pad + "{")
+        off = np.zeros(3) if j == 0 else motion.offsets[j]
+        lines.append(f"{pad}\tOFFSET {_fmt(off)}")
+        if j == 0 or j in TRANSLATING_JOINTS:
+            lines.append(f"{pad}\tCHANNELS 6 {pos_ch} {rot_ch}")
+        else:
+            lines.append(f"{pad}\tCHANNELS 3 {rot_ch}")
+        for c in children[j]:
+            write(c, depth + 1)
+        if not children[j]:
+            lines.extend([f"{pad}\tEnd Site", f"{pad}\t" + "{", f"{pad}\t\tOFFSET 0.000000 0.000000 0.000000", f"{pad}\t" + "}"])
+        lines.append(pad + "}")
+
+    write(0, 0)
+    order = []
+
+    def walk(j):
+        order.append(j)
+        for c in children[j]:
+            walk(c)
+    walk(0)
+    euler = matrix_to_euler(quat_to_matrix(motion.quats), rotation_order)   # (F, 43, 3)
+    lines += ["MOTION", f"Frames: {motion.num_frames}", f"Frame Time: {motion.frame_time:.8f}"]
+    for f in range(motion.num_frames):
+        row = []
+        for j in order:
+            if j == 0:
+                row.append(_fmt(motion.root_pos[f]))
+            elif j in TRANSLATING_JOINTS:
+                row.append(_fmt(motion.translations[f, j]))
+            row.append(_fmt(euler[f, j], 7))
+        lines.append(" ".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def write_bvh(path: str | os.PathLike, motion: Motion, rotation_order: str = "ZXY") -> None:
+    atomic_write_text(path, bvh_text(motion, rotation_order))
+
+
+def neutral_motion(dog) -> Motion:
+    """One frame: the dog's neutral stance on its common-pose offsets."""
+    F = 1
+    return Motion(dog.offsets.copy(), dog.neutral_quats[None].copy(), dog.offsets[0][None].copy(),
+                  np.zeros((F, NUM_JOINTS, 3)), 1.0 / 59.94)
