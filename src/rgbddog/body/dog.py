@@ -15,7 +15,7 @@ import numpy as np
 from .kinematics import forward_kinematics, linear_blend_skinning, rest_joints, skinning_matrices
 from .mesh import body_primitives, skinning_weights, template, transfer_template
 from .params import DogParams
-from .skeleton import PARENTS
+from .skeleton import JOINT_INDEX as J, PARENTS
 from .stance import common_pose, neutral_joints
 
 
@@ -64,6 +64,14 @@ class Dog:
         return linear_blend_skinning(self.vertices_common, self.weights, transforms, self.rest_joints)
 
 
+def measure_withers_height(vertices: np.ndarray, joints: np.ndarray) -> float:
+    """Top of the mesh above the shoulder blades (joints lShoulder/rShoulder), metres."""
+    z = joints[[J["lShoulder"], J["rShoulder"]], 2].mean()
+    span = joints[:, 1].max() - joints[:, 1].min()
+    band = np.abs(vertices[:, 2] - z) < 0.03 * span
+    return float(vertices[band, 1].max())
+
+
 def make_dog(params: DogParams) -> Dog:
     """Build the body of a dog from checked parameters (~1 s)."""
     params = params.validate()
@@ -74,6 +82,9 @@ def make_dog(params: DogParams) -> Dog:
     lift = -verts[:, 1].min()                 # paws touch the ground plane y = 0
     X = X + [0.0, lift, 0.0]
     verts = verts + [0.0, lift, 0.0]
+    # the design is linear in size: scale it so the mesh's withers are exactly the asked height
+    scale = params.withers_height / measure_withers_height(verts, X)
+    X, verts = X * scale, verts * scale
     offsets, quats = common_pose(X)
     # un-pose the standing mesh into the common pose: invert each vertex's blended transform
     _, transforms = forward_kinematics(offsets, quats[None], X[0][None])

@@ -254,7 +254,7 @@ def build_template_mesh(spacing: float = TEMPLATE_SPACING) -> tuple[np.ndarray, 
     mesh.remove_unreferenced_vertices()
     if mesh.volume < 0:
         mesh.invert()
-    return _project(np.asarray(mesh.vertices), prims, iterations=3), np.asarray(mesh.faces, dtype=np.int64)
+    return _project(np.asarray(mesh.vertices), prims), np.asarray(mesh.faces, dtype=np.int64)
 
 
 @functools.lru_cache(maxsize=1)
@@ -272,12 +272,14 @@ def template() -> Template:
     return Template(faces, verts, t, side, up, assign)
 
 
-def _project(points: np.ndarray, prims: Primitives, iterations: int = 4) -> np.ndarray:
+def _project(points: np.ndarray, prims: Primitives, iterations: int = 12, tol: float = 1e-5) -> np.ndarray:
     """Newton steps onto the zero level of `body_field` (gradient by central differences)."""
     eps = 0.05 * prims.blend
     offsets = np.vstack([np.eye(3), -np.eye(3)]) * eps
     for _ in range(iterations):
         f = body_field(points, prims)
+        if np.abs(f).max() < tol:
+            break
         fs = body_field((points[:, None, :] + offsets[None]).reshape(-1, 3), prims).reshape(-1, 6)
         grad = (fs[:, :3] - fs[:, 3:]) / (2 * eps)
         g2 = np.maximum((grad ** 2).sum(1, keepdims=True), 1e-6)

@@ -73,6 +73,11 @@ class ShapeModel:
         c[:len(coeffs)] = coeffs
         return c
 
+    def encode(self, dog: Dog) -> np.ndarray:
+        """Coefficients (K,) of a dog of the same topology (projection on the components)."""
+        x = np.concatenate([b * s for b, s in zip(_dog_vector(dog), self.block_scales)])
+        return self.components @ (x - self.mean) / self.stddevs
+
     def dog(self, coeffs, name: str = "shape_model_dog") -> Dog:
         """The dog for the given (leading) coefficients: mesh, skeleton, stance."""
         verts, offsets, rotvec = self._split(self.vector(coeffs))
