@@ -116,8 +116,14 @@ def linear_blend_skinning(vertices_rest, weights, transforms, rest_joint_pos):
     (B, J, 4, 4) from FK, rest_joint_pos (J, 3). Returns (B, V, 3).
     """
     A = skinning_matrices(transforms, np.asarray(rest_joint_pos, dtype=np.float64))
-    blended = np.einsum("vj,bjik->bvik", weights, A)            # (B, V, 3, 4)
-    return np.einsum("bvij,vj->bvi", blended[..., :3], vertices_rest) + blended[..., 3]
+    B, J = A.shape[:2]
+    # one BLAS matmul blends all frames: (V, J) @ (J, B*12)
+    blended = (weights @ A.transpose(1, 0, 2, 3).reshape(J, B * 12)).reshape(-1, B, 3, 4)
+    v = np.asarray(vertices_rest, dtype=np.float64)[:, None, :]      # (V, 1, 3)
+    out = blended[..., 3].copy()
+    for k in range(3):
+        out += blended[..., k] * v[..., k:k + 1]
+    return out.transpose(1, 0, 2)
 
 
 def linear_blend_skinning_torch(vertices_rest, weights, transforms, rest_joint_pos):
