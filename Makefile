@@ -27,6 +27,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_body.py
+	$(BIN)/python benchmarks/bench_shape.py
 
 clean:
 	rm -rf $(VENV) out
