@@ -72,10 +72,15 @@ def measure_withers_height(vertices: np.ndarray, joints: np.ndarray) -> float:
     return float(vertices[band, 1].max())
 
 
-def make_dog(params: DogParams) -> Dog:
-    """Build the body of a dog from checked parameters (~1 s)."""
+def make_dog(params: DogParams, joints: np.ndarray | None = None) -> Dog:
+    """Build the body of a dog from checked parameters (~1 s).
+
+    joints (43, 3): a standing skeleton to use instead of the one the
+    parameters design (e.g. fitted to a motion capture); the parameters then
+    only shape the flesh, and the withers height is what the skeleton gives.
+    """
     params = params.validate()
-    X = neutral_joints(params)
+    X = neutral_joints(params) if joints is None else np.asarray(joints, dtype=np.float64)
     prims = body_primitives(params, X)
     verts = transfer_template(prims)
     weights = skinning_weights(verts, prims, params.withers_height)
@@ -83,8 +88,9 @@ def make_dog(params: DogParams) -> Dog:
     X = X + [0.0, lift, 0.0]
     verts = verts + [0.0, lift, 0.0]
     # the design is linear in size: scale it so the mesh's withers are exactly the asked height
-    scale = params.withers_height / measure_withers_height(verts, X)
-    X, verts = X * scale, verts * scale
+    if joints is None:
+        scale = params.withers_height / measure_withers_height(verts, X)
+        X, verts = X * scale, verts * scale
     offsets, quats = common_pose(X)
     # un-pose the standing mesh into the common pose: invert each vertex's blended transform
     _, transforms = forward_kinematics(offsets, quats[None], X[0][None])

@@ -80,13 +80,17 @@ def forward_kinematics_torch(offsets, quats, root_pos, translations=None, parent
     quats (B, J, 4) need not be normalised (they are normalised here), so an
     optimiser may treat them as free parameters.
     """
-    B, J = quats.shape[:2]
-    rot_local = quat_to_matrix_torch(quats)
-    local_t = offsets.to(quats).expand(B, J, 3)
+    return forward_kinematics_matrices_torch(offsets, quat_to_matrix_torch(quats), root_pos, translations, parents)
+
+
+def forward_kinematics_matrices_torch(offsets, rot_local, root_pos, translations=None, parents=PARENTS):
+    """Torch FK from local rotation matrices rot_local (B, J, 3, 3); returns (joints, transforms)."""
+    B, J = rot_local.shape[:2]
+    local_t = offsets.to(rot_local).expand(B, J, 3)
     if translations is not None:
         local_t = local_t + translations
     rots = [rot_local[:, 0]]
-    poss = [root_pos.to(quats).expand(B, 3)]
+    poss = [root_pos.to(rot_local).expand(B, 3)]
     for j in range(1, J):
         p = int(parents[j])
         poss.append(poss[p] + (rots[p] @ local_t[:, j, :, None])[..., 0])
@@ -94,7 +98,7 @@ def forward_kinematics_torch(offsets, quats, root_pos, translations=None, parent
     rot = torch.stack(rots, 1)
     pos = torch.stack(poss, 1)
     top = torch.cat([rot, pos[..., None]], -1)
-    bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=quats.dtype, device=quats.device).expand(B, J, 1, 4)
+    bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=rot.dtype, device=rot.device).expand(B, J, 1, 4)
     return pos, torch.cat([top, bottom], -2)
 
 

@@ -60,7 +60,8 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     def add(joint, a, b, ra, rb, ref=x_ref):
         rows.append((np.asarray(a, float), np.asarray(b, float), np.asarray(ra, float), np.asarray(rb, float), ref, J[joint]))
 
-    top = H - 0.02 * H
+    # the topline follows the spine (so a skeleton given from outside still gets its trunk)
+    top = X[J["spine02"], 1] + 0.1 * chest_depth - 0.02 * H
     half_w = 0.5 * chest_w * bulk
     chest_cy = top - 0.5 * chest_depth
     chest_rw = 0.5 * chest_depth * (0.9 + 0.1 * bulk)

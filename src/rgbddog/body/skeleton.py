@@ -137,3 +137,38 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
     """
     joints = np.asarray(joints)
     return np.linalg.norm(joints[..., 1:, :] - joints[..., PARENTS[1:], :], axis=-1)
+
+
+# Anatomical range of each joint's rotation away from the dog's neutral stance,
+# degrees, per allowed axis (body-frame axes: x = left, so +x pitches a
+# forward-pointing bone down and a down-pointing bone backward). Signs follow
+# flexion: the elbow and hock flex with -x, the carpus and stifle with +x.
+# Generous, for plausibility checks and IK penalties, not a veterinary table.
+_LIMITS_DEG = {
+    "root": (180, 180, 180), "spine01": (25, 20, 20), "spine02": (25, 20, 20),
+    "Shoulder": (45, 15, 15), "Arm": (80, 30, 30), "Forearm": ((-110, 20), 0, 0),
+    "Wrist": ((-15, 120), 0, 15), "Hand": (40, 0, 0), "Finger": (0, 0, 0),
+    "neck01": (35, 35, 25), "neck02": (35, 35, 25), "neck03": (35, 35, 25), "neck04": (35, 35, 25),
+    "head": (50, 45, 30), "nose": (0, 0, 0), "EarInner": (60, 60, 60), "EarOuter": (0, 0, 0),
+    "Leg": (80, 30, 30), "LowerLeg": ((-20, 110), 0, 0), "Ankle": ((-110, 25), 15, 0),
+    "Foot": (45, 0, 0), "Toe": (0, 0, 0),
+    "tailBase": (70, 70, 30), "tail1": (50, 50, 20), "tail2": (45, 45, 0), "tail3": (45, 45, 0),
+    "tail4": (45, 45, 0), "tail5": (45, 45, 0), "tail6": (45, 45, 0), "tailEnd": (0, 0, 0),
+}
+
+
+def rotation_limits() -> np.ndarray:
+    """(43, 3, 2) lower/upper bounds, radians, of each joint's rotation vector
+    (relative to the neutral stance) about the body axes x, y, z; (0, 0) where
+    the joint has no such degree of freedom (see ROTATION_AXES)."""
+    out = np.zeros((NUM_JOINTS, 3, 2))
+    for j, n in enumerate(JOINT_NAMES):
+        key = n[1:] if n[0] in "lr" and n[1].isupper() else n
+        for a, lim in enumerate(_LIMITS_DEG[key]):
+            if "xyz"[a] not in ROTATION_AXES[n]:
+                continue
+            lo, hi = lim if isinstance(lim, tuple) else (-lim, lim)
+            if n.startswith("r") and n[1].isupper() and a > 0:
+                lo, hi = -hi, -lo          # mirror the y and z ranges for the right side
+            out[j, a] = np.radians([lo, hi])
+    return out
