@@ -64,3 +64,49 @@ def test_missing_params_file(tmp_path):
 def test_shape_model_build_refuses_bad_out(tmp_path):
     r = run("shape-model", "build", "--out", str(tmp_path / "model.txt"))
     assert r.returncode == 2 and ".npz" in r.stderr
+
+
+def test_motion_generate_and_view(tmp_path):
+    r = run("motion", "generate", "tail_wag", "--dog", "jack_russell", "--seconds", "1", "--out", str(tmp_path / "w.bvh"))
+    assert r.returncode == 0, r.stderr
+    from rgbddog.io.bvh import read_bvh
+    m = read_bvh(tmp_path / "w.bvh")
+    assert m.num_frames == 61                               # frame 0 is the neutral pose
+    r = run("motion", "view", str(tmp_path / "w.bvh"), "--dog", "jack_russell", "--out", str(tmp_path / "w.gif"),
+            "--max-frames", "4")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "w.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+def test_motion_import_prints_the_error_last(tmp_path):
+    from rgbddog.body.params import preset
+    from rgbddog.body.dog import make_dog
+    dog = make_dog(preset("beagle"))
+    frames = np.repeat(dog.neutral_joints[None], 12, axis=0) + np.linspace(0, 0.2, 12)[:, None, None] * [0, 0, 1]
+    from rgbddog.motion.mocap import MAPPED_OURS, MAPPED_SOURCE
+    cap = np.zeros((12, 27, 3))
+    cap[:, MAPPED_SOURCE] = frames[:, MAPPED_OURS]
+    cap[:, 1] = frames[:, 0]
+    (tmp_path / "c.txt").write_text("\n".join(",".join(f"{v:.5f}" for v in row) for row in cap.reshape(12, -1)))
+    r = run("motion", "import", str(tmp_path / "c.txt"), "--out", str(tmp_path / "c.bvh"))
+    assert r.returncode == 0, r.stderr
+    last = r.stdout.strip().splitlines()[-1]
+    assert last.startswith("retargeting error over mapped joints: mean") and last.endswith("mm")
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("", "0 frame"),
+    ("1,2,3\n", "expected 81"),
+    ((",".join(["0.1"] * 80) + ",nan\n") * 3, "NaN"),
+])
+def test_motion_import_bad_input(tmp_path, content, needle):
+    (tmp_path / "c.txt").write_text(content)
+    r = run("motion", "import", str(tmp_path / "c.txt"), "--out", str(tmp_path / "c.bvh"))
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "c.bvh").exists()
+
+
+def test_motion_generate_unknown_action(tmp_path):
+    r = run("motion", "generate", "moonwalk", "--dog", "beagle", "--out", str(tmp_path / "m.bvh"))
+    assert r.returncode == 2 and "unknown action" in r.stderr
+    assert not (tmp_path / "m.bvh").exists()

@@ -112,6 +112,115 @@ def shape_model_build(out, n_random, seed):
                f"{100 * var[:4].sum() / var.sum():.1f}% of the variance")
 
 
+# ------------------------------------------------------------------ motion
+
+@cli.group()
+def motion():
+    """Dog motion: import motion capture, generate actions, view BVH files."""
+
+
+def _with_neutral_first(dog, m):
+    """Prepend the neutral pose as frame 0, the dataset's convention."""
+    import numpy as np
+    from .io.bvh import Motion
+    return Motion(m.offsets, np.concatenate([dog.neutral_quats[None], m.quats]),
+                  np.concatenate([dog.offsets[0][None], m.root_pos]),
+                  np.concatenate([np.zeros((1,) + m.translations.shape[1:]), m.translations]), m.frame_time)
+
+
+def _progress_bar(label):
+    bar = click.progressbar(length=1, label=label, file=sys.stderr)
+    state = {"done": 0}
+
+    def update(done, total):
+        bar.length = total
+        bar.update(done - state["done"])
+        state["done"] = done
+    return bar, update
+
+
+@motion.command("import")
+@click.argument("capture", type=click.Path(dir_okay=False))
+@click.option("--dog", "dog_spec", default="captured", show_default=True,
+              help="Target dog: a preset, a params JSON, or 'captured' (the captured dog's own proportions).")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="BVH to write (frame 0: neutral pose).")
+def motion_import(capture, dog_spec, out):
+    """Retarget a 27-joint motion capture (AI4Animation format) to a dog; prints the error last."""
+    from .body.dog import make_dog
+    from .body.params import load_params
+    from .io.bvh import write_bvh
+    from .motion.mocap import load_joint_positions
+    from .motion.retarget import retarget_capture
+    if not out.endswith(".bvh"):
+        raise InputError(f"--out '{out}' must end in .bvh")
+    positions = load_joint_positions(capture)
+    target = None if dog_spec == "captured" else make_dog(load_params(dog_spec))
+    bar, update = _progress_bar("retargeting")
+    with bar:
+        m, report, dog = retarget_capture(positions, target, progress=update)
+    write_bvh(out, _with_neutral_first(dog, m))
+    g = report.group_mean_mm
+    click.echo(f"wrote {out}: {report.frames} frames for {dog.name}; foot skating {report.skating_mm:.2f} mm/frame, "
+               f"floor penetration {report.penetration_mm:.1f} mm; per group Head {g['Head']:.1f}, Body {g['Body']:.1f}, "
+               f"Tail {g['Tail']:.1f} mm")
+    click.echo(f"retargeting error over mapped joints: mean {report.mean_mm:.1f} mm, max {report.max_mm:.1f} mm")
+
+
+@motion.command("generate")
+@click.argument("action")
+@click.option("--dog", "dog_spec", required=True, help="A preset name or a params JSON.")
+@click.option("--seconds", type=float, default=4.0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--speed", type=float, default=None, help="m/s (default: the action's usual speed for the dog's size).")
+@click.option("--turn", type=float, default=0.0, show_default=True, help="Turning rate, degrees per second.")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="BVH to write (frame 0: neutral pose).")
+def motion_generate(action, dog_spec, seconds, seed, speed, turn, out):
+    """Generate an action: walk, trot, jump, poles, table, sit, lie_down, look_around, turn, shake, tail_wag."""
+    from .body.dog import make_dog
+    from .body.params import load_params
+    from .io.bvh import write_bvh
+    from .motion.generate import ActionSpec, generate
+    if not out.endswith(".bvh"):
+        raise InputError(f"--out '{out}' must end in .bvh")
+    spec = ActionSpec(action, seconds, speed, turn, seed).validate()
+    dog = make_dog(load_params(dog_spec))
+    m, _ = generate(dog, spec)
+    write_bvh(out, _with_neutral_first(dog, m))
+    click.echo(f"wrote {out}: {action}, {m.num_frames} frames at {1 / m.frame_time:.0f} fps for {dog.name}")
+
+
+@motion.command("view")
+@click.argument("bvh", type=click.Path(dir_okay=False))
+@click.option("--dog", "dog_spec", default=None, help="Preset or params JSON for the flesh (default: average dog).")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="GIF to write.")
+@click.option("--max-frames", type=int, default=60, show_default=True)
+def motion_view(bvh, dog_spec, out, max_frames):
+    """Draw a BVH motion as a GIF: skinned mesh and skeleton. The skeleton is the file's own
+    (frame 0, the neutral pose); --dog only shapes the flesh."""
+    from .body.dog import make_dog
+    from .body.params import DogParams, load_params
+    from .io.bvh import Motion, read_bvh
+    from .io.files import atomic_write
+    from .viz.anim import motion_gif
+    if not out.endswith(".gif"):
+        raise InputError(f"--out '{out}' must end in .gif")
+    m = read_bvh(bvh)
+    params = load_params(dog_spec) if dog_spec else DogParams("dog")
+    neutral = m.joints()[0]
+    dog = make_dog(params, joints=neutral)
+    # re-express the file's rotations on the rebuilt dog (same neutral skeleton, its own common pose)
+    import numpy as np
+    from .body.rotations import matrix_to_quat, quat_to_matrix
+    R = quat_to_matrix(m.quats)
+    delta = np.swapaxes(quat_to_matrix(m.quats[0])[None], -1, -2) @ R
+    quats = matrix_to_quat(quat_to_matrix(dog.neutral_quats)[None] @ delta)
+    quats[:, 0] = m.quats[:, 0]
+    shown = Motion(dog.offsets, quats, m.root_pos, m.translations, m.frame_time)
+    gif = motion_gif(dog, shown, max_frames=max_frames, title=Path(bvh).stem)
+    atomic_write(out, lambda f: f.write(gif))
+    click.echo(f"wrote {out}")
+
+
 def main(argv=None):
     """Entry point: click, with our input errors as one line and exit code 2."""
     try:

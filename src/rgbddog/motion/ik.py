@@ -45,7 +45,7 @@ class IKWeights:
     joint errors in centimetres."""
     neutral: float = 1e-2        # keep free joints near the stance (per radian)
     chain: float = 1e-1          # bend chains (neck, tail, spine) smoothly
-    limits: float = 1e2          # beyond the anatomical ranges
+    limits: float = 1e4          # beyond the anatomical ranges (0.1 rad over costs as much as 10 cm off)
     floor: float = 1e2           # joints below the ground plane y = 0 (per cm)
     shoulder: float = 1e-1       # shoulder translation (per cm)
 
@@ -100,6 +100,41 @@ def _fk_state(offsets, neutral_R, omega, R_root, root_pos, trans):
         P[:, j] = P[:, p] + np.einsum("fik,fk->fi", G[:, p], local_t[:, j])
         G[:, j] = G[:, p] @ R_local[:, j]
     return G, P
+
+
+def _align_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(F, 3) vectors -> (F, 3, 3) smallest rotations taking direction a onto direction b."""
+    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.arctan2(s[..., 0], (a * b).sum(-1))
+    return _rodrigues(axis / np.maximum(s, 1e-12) * angle[..., None])
+
+
+def aim_init(offsets, neutral_quats, targets, target_weights, R_root, root_pos) -> np.ndarray:
+    """A first guess of omega (F, 43, 3): down the tree, turn each joint so that the
+    next targeted joint along its chain points where its target is. Far poses (a
+    sitting dog from the standing stance) need it: LM alone stops in a local minimum."""
+    from ..body.stance import _MAIN_CHILD
+    F, J = len(targets), NUM_JOINTS
+    w = np.broadcast_to(target_weights, (F, J))
+    neutral_R = quat_to_matrix(neutral_quats)
+    omega = np.zeros((F, J, 3))
+    mask = dof_mask()
+    for j in range(1, J):
+        aim = _MAIN_CHILD.get(j)
+        while aim is not None and not (w[:, aim] > 0).any():
+            aim = _MAIN_CHILD.get(aim)
+        if aim is None or not (w[:, aim] > 0).all():
+            continue
+        G, Pos = _fk_state(offsets, neutral_R, omega, R_root, root_pos, np.zeros((F, J, 3)))
+        A = _align_batch(Pos[:, aim] - Pos[:, j], targets[:, aim] - Pos[:, j])
+        G_new = A @ G[:, j]
+        G_parent = G[:, PARENTS[j]]
+        R_local = np.swapaxes(G_parent, -1, -2) @ G_new
+        omega[:, j] = _log(neutral_R[j].T[None] @ R_local) * mask[j]
+    return omega
 
 
 def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray, target_weights: np.ndarray,
@@ -192,10 +227,11 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
         trans[:, sh] += step[:, n_rot + 6:].reshape(F, 2, 3)
         return omega, R_root, root_pos + step[:, n_rot + 3:n_rot + 6], trans
 
-    state = (np.zeros((F, J, 3)) if init_omega is None else np.asarray(init_omega, dtype=np.float64) * mask,
-             _rodrigues(np.zeros((F, 3)) if init_root_rotvec is None else np.asarray(init_root_rotvec)) @ neutral_R[0],
-             tgt[:, 0].copy() if init_root_pos is None else np.asarray(init_root_pos, dtype=np.float64).copy(),
-             np.zeros((F, J, 3)))
+    R_root0 = _rodrigues(np.zeros((F, 3)) if init_root_rotvec is None else np.asarray(init_root_rotvec)) @ neutral_R[0]
+    root_pos0 = tgt[:, 0].copy() if init_root_pos is None else np.asarray(init_root_pos, dtype=np.float64).copy()
+    omega0 = (aim_init(offsets, neutral_quats, tgt, target_weights, R_root0, root_pos0) if init_omega is None
+              else np.asarray(init_omega, dtype=np.float64) * mask)
+    state = (omega0, R_root0, root_pos0, np.zeros((F, J, 3)))
     r, G, Pos = residual(state)
     cost = (r * r).sum(1)
     mu = np.full(F, 1e-3)

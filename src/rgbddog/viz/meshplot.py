@@ -59,4 +59,4 @@ def draw_skeleton(ax, joints, parents, azimuth=90.0, elevation=10.0, offset=(0.0
         if par >= 0:
             ax.plot([p[par, 0] + offset[0], p[j, 0] + offset[0]], [p[par, 1] + offset[1], p[j, 1] + offset[1]],
                     color=color, lw=0.8)
-    ax.scatter(p[:, 0] + offset[0], p[:, 1] + offset[1], s=3, c=color, zorder=3)
+    ax.scatter(p[:, 0] + offset[0], p[:, 1] + offset[1], s=3, color=color, zorder=3)
