@@ -10,9 +10,8 @@ from rgbddog.motion.mocap import (MAPPED_OURS, MAPPED_SOURCE, MOCAP_JOINTS, Moca
 from rgbddog.motion.retarget import retarget_capture
 
 
-def _our_motion(dog, frames=40, seed=0):
+def _our_motion(dog, frames=40):
     """A smooth walking-like motion of our own skeleton: legs swing, spine and tail sway."""
-    rng = np.random.default_rng(seed)
     t = np.arange(frames) / 60.0
     aa = np.zeros((frames, NUM_JOINTS, 3))
     for name, amp, phase in (("lLeg", 0.35, 0.0), ("rLeg", 0.35, np.pi), ("lArm", 0.3, np.pi), ("rArm", 0.3, 0.0),

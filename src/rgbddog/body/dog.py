@@ -15,7 +15,7 @@ import numpy as np
 from .kinematics import forward_kinematics, linear_blend_skinning, rest_joints, skinning_matrices
 from .mesh import body_primitives, skinning_weights, template, transfer_template
 from .params import DogParams
-from .skeleton import JOINT_INDEX as J, PARENTS
+from .skeleton import JOINT_INDEX as J
 from .stance import common_pose, neutral_joints
 
 

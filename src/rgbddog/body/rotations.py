@@ -100,3 +100,31 @@ def matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:
         warnings.simplefilter("ignore")
         e = r.as_euler(order.upper(), degrees=True)
     return e.reshape(m.shape[:-2] + (3,))
+
+
+def rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors (axis * angle) -> (..., 3, 3)."""
+    w = np.asarray(w, dtype=np.float64)
+    return Rotation.from_rotvec(w.reshape(-1, 3)).as_matrix().reshape(w.shape[:-1] + (3, 3))
+
+
+def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 3) rotation vectors, angle in [0, pi]."""
+    R = np.asarray(R, dtype=np.float64)
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+
+
+def align_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 3) vectors -> (..., 3, 3): the smallest rotations taking the direction of a onto b."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.arctan2(s[..., 0], (a * b).sum(-1))
+    # opposite vectors: any perpendicular axis
+    perp = np.cross(a, np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]))
+    axis = np.where(s > 1e-9, axis, perp)
+    axis = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
+    return rotvec_to_matrix(axis * angle[..., None])

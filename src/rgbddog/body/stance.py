@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .params import DogParams
-from .rotations import matrix_to_quat
+from .rotations import align_vectors, matrix_to_quat
 from .skeleton import JOINT_INDEX as J, NUM_JOINTS, PARENTS
 
 
@@ -147,17 +147,6 @@ for _n in ("tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd"):
     _canon(_n, [0, -0.34, -0.94])
 
 
-def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Smallest rotation matrix taking unit vector a onto unit vector b."""
-    v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    if c < -1 + 1e-9:  # opposite: half turn about any perpendicular axis
-        axis = _unit(np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0]))
-        return 2 * np.outer(axis, axis) - np.eye(3)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)
-
-
 def common_pose(joints_neutral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split a neutral stance into common-pose offsets and the rotations to the stance.
 
@@ -177,7 +166,7 @@ def common_pose(joints_neutral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g_parent = np.eye(3) if p < 0 else glob[p]
         if j in _MAIN_CHILD and j != 0:
             c = _MAIN_CHILD[j]
-            glob[j] = _align(CANONICAL_DIRS[c], _unit(X[c] - X[j]))
+            glob[j] = align_vectors(CANONICAL_DIRS[c], X[c] - X[j])
         else:
             glob[j] = g_parent
         local[j] = g_parent.T @ glob[j]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body.dog import Dog
+from ..body.rotations import rotvec_to_matrix
 from ..body.skeleton import JOINT_INDEX as J, NUM_JOINTS
 from ..errors import InputError
 from ..io.bvh import Motion
@@ -182,8 +183,7 @@ class _Plan:
 
 def _rotate_about(points, pivot, axis, angle):
     """Rotate (F, K, 3) points about an axis through pivot (F, 3) by angle (F,) (Rodrigues)."""
-    from scipy.spatial.transform import Rotation
-    R = Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+    R = rotvec_to_matrix(axis * angle[:, None])
     return pivot[:, None] + np.einsum("fij,fkj->fki", R, points - pivot[:, None])
 
 
@@ -253,7 +253,6 @@ def generate(dog: Dog, spec: ActionSpec) -> tuple[Motion, tuple[Box, ...]]:
     if a in ("sit", "lie_down"):
         blend = _smoothstep((t - 0.3) / 1.2)[:, None, None]
         pose = tgt.copy()
-        hind_toe_z = 0.5 * (toes[:, 2, 2] + toes[:, 3, 2])
         if a == "sit":
             # the withers stay, the back tilts up 40 degrees about them, the hind feet come forward under the hips
             d = np.linalg.norm(X[J["spine02"]] - X[0])
@@ -290,7 +289,8 @@ def generate(dog: Dog, spec: ActionSpec) -> tuple[Motion, tuple[Box, ...]]:
                 hock = pose[:, J["root"]] + [side * 0.35 * leg, 0.0, -0.25 * leg]
                 hock[:, 1] = 0.05 * leg
                 pose[:, J[f"{s}Ankle"]] = hock
-                pose[:, J[f"{s}Toe"]] = hock + [side * 0.05 * leg, 0.0, 0.5 * leg]
+                reach = np.linalg.norm(X[J[f"{s}Toe"]] - X[J[f"{s}Ankle"]])
+                pose[:, J[f"{s}Toe"]] = hock + [side * 0.05 * leg, 0.0, 0.9 * reach]
                 pose[:, J[f"{s}Toe"], 1] = 0.01
                 w[:, J[f"{s}Ankle"]] = 2.0 * blend[:, 0, 0]
         tgt = tgt + blend * (pose - tgt)

@@ -14,9 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from ..body.rotations import matrix_to_quat, quat_to_matrix
+from ..body.rotations import align_vectors, matrix_to_quat, matrix_to_rotvec, quat_to_matrix, rotvec_to_matrix
 from ..body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS, ROTATION_AXES, rotation_limits
 
 SHOULDERS = (JOINT_INDEX["lShoulder"], JOINT_INDEX["rShoulder"])
@@ -76,20 +75,10 @@ _DESC = _descendants()
 _CHAIN_PAIRS = np.array([(JOINT_INDEX[c[i + 1]], JOINT_INDEX[c[i]]) for c in SMOOTH_CHAINS for i in range(len(c) - 1)])
 
 
-def _rodrigues(w: np.ndarray) -> np.ndarray:
-    """(..., 3) rotation vectors -> (..., 3, 3)."""
-    return Rotation.from_rotvec(w.reshape(-1, 3)).as_matrix().reshape(w.shape[:-1] + (3, 3))
-
-
-def _log(R: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) -> (..., 3) rotation vectors."""
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
-
-
 def _fk_state(offsets, neutral_R, omega, R_root, root_pos, trans):
     """World rotations (F, 43, 3, 3) and positions (F, 43, 3) of an IK state."""
     F = len(omega)
-    R_local = neutral_R[None] @ _rodrigues(omega)
+    R_local = neutral_R[None] @ rotvec_to_matrix(omega)
     R_local[:, 0] = R_root
     G = np.empty((F, NUM_JOINTS, 3, 3))
     P = np.empty((F, NUM_JOINTS, 3))
@@ -100,16 +89,6 @@ def _fk_state(offsets, neutral_R, omega, R_root, root_pos, trans):
         P[:, j] = P[:, p] + np.einsum("fik,fk->fi", G[:, p], local_t[:, j])
         G[:, j] = G[:, p] @ R_local[:, j]
     return G, P
-
-
-def _align_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(F, 3) vectors -> (F, 3, 3) smallest rotations taking direction a onto direction b."""
-    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
-    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
-    axis = np.cross(a, b)
-    s = np.linalg.norm(axis, axis=-1, keepdims=True)
-    angle = np.arctan2(s[..., 0], (a * b).sum(-1))
-    return _rodrigues(axis / np.maximum(s, 1e-12) * angle[..., None])
 
 
 def aim_init(offsets, neutral_quats, targets, target_weights, R_root, root_pos) -> np.ndarray:
@@ -129,18 +108,18 @@ def aim_init(offsets, neutral_quats, targets, target_weights, R_root, root_pos) 
         if aim is None or not (w[:, aim] > 0).all():
             continue
         G, Pos = _fk_state(offsets, neutral_R, omega, R_root, root_pos, np.zeros((F, J, 3)))
-        A = _align_batch(Pos[:, aim] - Pos[:, j], targets[:, aim] - Pos[:, j])
+        A = align_vectors(Pos[:, aim] - Pos[:, j], targets[:, aim] - Pos[:, j])
         G_new = A @ G[:, j]
         G_parent = G[:, PARENTS[j]]
         R_local = np.swapaxes(G_parent, -1, -2) @ G_new
-        omega[:, j] = _log(neutral_R[j].T[None] @ R_local) * mask[j]
+        omega[:, j] = matrix_to_rotvec(neutral_R[j].T[None] @ R_local) * mask[j]
     return omega
 
 
 def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray, target_weights: np.ndarray,
              init_root_rotvec: np.ndarray | None = None, init_root_pos: np.ndarray | None = None,
              init_omega: np.ndarray | None = None, weights: IKWeights = IKWeights(),
-             iterations: int = 40, floor: bool = True, full_dof: bool = False) -> IKResult:
+             iterations: int = 20, floor: bool = True, full_dof: bool = False) -> IKResult:
     """Joint rotations that bring the skeleton's joints onto targets, every frame at once.
 
     offsets (43, 3), neutral_quats (43, 4): the dog. targets (F, 43, 3) metres
@@ -221,13 +200,13 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
         omega, R_root, root_pos, trans = state
         d = np.zeros((F, J * 3))
         d[:, active] = step[:, :n_rot]
-        omega = _log(_rodrigues(omega) @ _rodrigues(d.reshape(F, J, 3))) * mask
-        R_root = _rodrigues(step[:, n_rot:n_rot + 3]) @ R_root
+        omega = matrix_to_rotvec(rotvec_to_matrix(omega) @ rotvec_to_matrix(d.reshape(F, J, 3))) * mask
+        R_root = rotvec_to_matrix(step[:, n_rot:n_rot + 3]) @ R_root
         trans = trans.copy()
         trans[:, sh] += step[:, n_rot + 6:].reshape(F, 2, 3)
         return omega, R_root, root_pos + step[:, n_rot + 3:n_rot + 6], trans
 
-    R_root0 = _rodrigues(np.zeros((F, 3)) if init_root_rotvec is None else np.asarray(init_root_rotvec)) @ neutral_R[0]
+    R_root0 = rotvec_to_matrix(np.zeros((F, 3)) if init_root_rotvec is None else np.asarray(init_root_rotvec)) @ neutral_R[0]
     root_pos0 = tgt[:, 0].copy() if init_root_pos is None else np.asarray(init_root_pos, dtype=np.float64).copy()
     omega0 = (aim_init(offsets, neutral_quats, tgt, target_weights, R_root0, root_pos0) if init_omega is None
               else np.asarray(init_omega, dtype=np.float64) * mask)
@@ -251,10 +230,10 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
         drop = (cost - np.where(ok, cost_new, cost)) / np.maximum(cost, 1e-12)
         cost = np.where(ok, cost_new, cost)
         mu = np.clip(np.where(ok, mu * 0.3, mu * 10.0), 1e-9, 1e9)
-        if ((ok & (drop < 1e-6)) | (mu >= 1e9)).all():
+        if ((ok & (drop < 1e-4)) | (mu >= 1e9)).all():
             break
     omega, R_root, root_pos, trans = state
-    R_local = neutral_R[None] @ _rodrigues(omega)
+    R_local = neutral_R[None] @ rotvec_to_matrix(omega)
     R_local[:, 0] = R_root
     return IKResult(matrix_to_quat(R_local), root_pos, trans, Pos, omega)
 

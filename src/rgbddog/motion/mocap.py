@@ -18,7 +18,8 @@ from scipy.signal import butter, filtfilt
 
 from ..body.dog import make_dog
 from ..body.params import PARAM_SPECS, DogParams
-from ..body.skeleton import JOINT_INDEX
+from ..body.kinematics import offsets_from_joints, rest_joints
+from ..body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS
 from ..body.stance import neutral_joints
 from ..errors import InputError
 
@@ -140,7 +141,6 @@ def _chain_scales(positions: np.ndarray, X: np.ndarray) -> np.ndarray:
     joints (e.g. Hand -> HandSite onto wrist -> hand -> finger); all bones of a
     chain get the factor that matches its straight neutral length.
     """
-    from ..body.skeleton import NUM_JOINTS, PARENTS
     scale = np.ones(NUM_JOINTS)
     mapped = {JOINT_INDEX[o]: MOCAP_JOINTS.index(m) for m, o in MOCAP_TO_OURS.items()}
     for j_end, m_end in mapped.items():
@@ -181,8 +181,6 @@ def capture_dog(positions: np.ndarray, name: str = "captured_dog"):
     the shoulder blades its shoulder width. So the skeleton can reach every
     captured joint; only the extra joints (neck, paws, tail) are ours.
     """
-    from ..body.kinematics import offsets_from_joints, rest_joints
-    from ..body.skeleton import PARENTS
     params = fit_capture_dog(positions, name)
     X = neutral_joints(params)
     scale = _chain_scales(positions, X)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics
-from ..body.rotations import matrix_to_quat, quat_to_matrix
+from ..body.rotations import matrix_to_quat, matrix_to_rotvec, quat_to_matrix
 from ..body.skeleton import GROUPS, JOINT_INDEX, NUM_JOINTS
 from ..io.bvh import Motion
 from .ik import IKResult, solve_ik_windows
@@ -38,11 +38,6 @@ def body_frame(joints: np.ndarray) -> np.ndarray:
     x /= np.linalg.norm(x, axis=-1, keepdims=True)
     y = np.cross(z, x)
     return np.stack([x, y, z], -1)
-
-
-def _rotvec(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-    return Rotation.from_matrix(R).as_rotvec()
 
 
 def contacts(toes: np.ndarray, fps: float, height: float = 0.03, speed: float = 0.25) -> np.ndarray:
@@ -111,7 +106,7 @@ def solve_on_capture(positions: np.ndarray, dog: Dog, fps: float = MOCAP_FPS, pr
     neutral = dog.neutral_joints[None]
     R0 = body_frame(targets) @ np.swapaxes(body_frame(neutral), -1, -2)
     root0 = targets[:, 0]
-    result = solve_ik_windows(dog.offsets, dog.neutral_quats, targets, w, init_root_rotvec=_rotvec(R0),
+    result = solve_ik_windows(dog.offsets, dog.neutral_quats, targets, w, init_root_rotvec=matrix_to_rotvec(R0),
                               init_root_pos=root0, floor=True, progress=progress)
     return result, smooth[:, MAPPED_SOURCE]
 
@@ -156,8 +151,8 @@ def transfer(result: IKResult, source: Dog, target: Dog, fps: float = MOCAP_FPS,
     w[:, list(TOES)] = np.where(planted, 20.0, 1.0)
     Rroot = quat_to_matrix(result.quats[:, 0]) @ np.swapaxes(quat_to_matrix(target.neutral_quats[0])[None], -1, -2)
     init = np.zeros((F, NUM_JOINTS, 3))
-    init[:, 1:] = _rotvec(delta[:, 1:].reshape(-1, 3, 3)).reshape(F, NUM_JOINTS - 1, 3)
-    return solve_ik_windows(target.offsets, target.neutral_quats, targets, w, init_root_rotvec=_rotvec(Rroot),
+    init[:, 1:] = matrix_to_rotvec(delta[:, 1:].reshape(-1, 3, 3)).reshape(F, NUM_JOINTS - 1, 3)
+    return solve_ik_windows(target.offsets, target.neutral_quats, targets, w, init_root_rotvec=matrix_to_rotvec(Rroot),
                             init_root_pos=root, init_omega=init, floor=True,
                             progress=progress)
 
@@ -166,22 +161,41 @@ def _hip_height(dog: Dog) -> float:
     return float(dog.neutral_joints[[JOINT_INDEX["lLeg"], JOINT_INDEX["rLeg"]], 1].mean())
 
 
-def retarget_capture(positions: np.ndarray, target: Dog | None = None, fps: float = MOCAP_FPS, progress=None):
-    """27-joint capture -> (Motion of `target` (default: the captured dog itself), RetargetReport).
+@dataclass(frozen=True)
+class CaptureSolution:
+    """A capture solved on the captured dog: the dog, the IK result, the smoothed mapped joints (F, 26, 3)."""
+    source: Dog
+    result: IKResult
+    mapped: np.ndarray
+    fps: float
+
+
+def solve_capture(positions: np.ndarray, fps: float = MOCAP_FPS, progress=None) -> CaptureSolution:
+    """Build the captured dog and solve the capture on it (the expensive half of retargeting)."""
+    source = capture_dog(positions)
+    result, mapped = solve_on_capture(positions, source, fps, progress)
+    return CaptureSolution(source, result, mapped, fps)
+
+
+def retarget_solution(sol: CaptureSolution, target: Dog | None = None, progress=None):
+    """(Motion of `target` (default: the captured dog), RetargetReport, the dog) from a solved capture.
 
     The report's errors compare the result's mapped joints with the capture
     (for another dog: with the capture scaled by the ratio of hip heights,
     about the start point on the ground), so at the captured dog's own size
     they are the IK's accuracy.
     """
-    source = capture_dog(positions)
-    result, mapped = solve_on_capture(positions, source, fps, progress)
     if target is None:
-        target, final, ref = source, result, mapped
+        target, final, ref = sol.source, sol.result, sol.mapped
     else:
-        final = transfer(result, source, target, fps, progress)
-        ratio = _hip_height(target) / _hip_height(source)
-        ground0 = np.array([mapped[0, 0, 0], 0.0, mapped[0, 0, 2]])
-        ref = ground0 + (mapped - ground0) * ratio
-    motion = Motion(target.offsets, final.quats, final.root_pos, final.translations, 1.0 / fps)
-    return motion, _report(final.joints, ref, fps), target
+        final = transfer(sol.result, sol.source, target, sol.fps, progress)
+        ratio = _hip_height(target) / _hip_height(sol.source)
+        ground0 = np.array([sol.mapped[0, 0, 0], 0.0, sol.mapped[0, 0, 2]])
+        ref = ground0 + (sol.mapped - ground0) * ratio
+    motion = Motion(target.offsets, final.quats, final.root_pos, final.translations, 1.0 / sol.fps)
+    return motion, _report(final.joints, ref, sol.fps), target
+
+
+def retarget_capture(positions: np.ndarray, target: Dog | None = None, fps: float = MOCAP_FPS, progress=None):
+    """27-joint capture -> (Motion of `target` (default: the captured dog itself), RetargetReport, the dog)."""
+    return retarget_solution(solve_capture(positions, fps, progress), target, progress)
