@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body.dog import Dog
-from ..body.rotations import rotvec_to_matrix
+from ..body.rotations import matrix_to_rotvec, rotvec_to_matrix
 from ..body.skeleton import JOINT_INDEX as J, NUM_JOINTS
 from ..errors import InputError
 from ..io.bvh import Motion
@@ -271,6 +271,9 @@ def generate(dog: Dog, spec: ActionSpec) -> tuple[Motion, tuple[Box, ...]]:
             pose[:, J["tailBase"]] = root - 0.1 * leg * back + [0.0, -0.15 * leg, 0.0]
             for j in ("lAnkle", "rAnkle"):
                 w[:, J[j]] = np.maximum(w[:, J[j]], 2.0 * blend[:, 0, 0])
+            for j in ("lLeg", "rLeg", "spine01"):      # the standing hips would hold the rear up
+                w[:, J[j]] *= 1.0 - blend[:, 0, 0]
+            pitch = -np.radians(40.0) * blend[:, 0, 0]
         else:  # sphinx: elbows and hocks on the floor, front paws forward
             drop = X[J["spine02"], 1] - 0.35 * leg
             for name in ("root", "spine01", "spine02", "lShoulder", "rShoulder", "lLeg", "rLeg", "neck01", "neck02",
@@ -331,7 +334,10 @@ def generate(dog: Dog, spec: ActionSpec) -> tuple[Motion, tuple[Box, ...]]:
             w[:, j] = 0.0
 
     # solve: the root's rotation starts at the heading
-    init_rot = np.stack([np.zeros(F), psi, np.zeros(F)], -1)
+    c, s_ = np.cos(pitch), np.sin(pitch)
+    pitch_R = np.zeros((F, 3, 3))
+    pitch_R[:, 0, 0], pitch_R[:, 1, 1], pitch_R[:, 1, 2], pitch_R[:, 2, 1], pitch_R[:, 2, 2] = 1.0, c, -s_, s_, c
+    init_rot = matrix_to_rotvec(_yaw(psi) @ pitch_R)
     result = solve_ik_windows(dog.offsets, dog.neutral_quats, tgt, w, init_root_rotvec=init_rot,
                               init_root_pos=tgt[:, 0], floor=True)
     return Motion(dog.offsets, result.quats, result.root_pos, result.translations, 1.0 / spec.fps), props
