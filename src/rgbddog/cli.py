@@ -197,28 +197,61 @@ def motion_generate(action, dog_spec, seconds, seed, speed, turn, out):
 def motion_view(bvh, dog_spec, out, max_frames):
     """Draw a BVH motion as a GIF: skinned mesh and skeleton. The skeleton is the file's own
     (frame 0, the neutral pose); --dog only shapes the flesh."""
-    from .body.dog import make_dog
     from .body.params import DogParams, load_params
-    from .io.bvh import Motion, read_bvh
+    from .io.bvh import read_bvh
     from .io.files import atomic_write
+    from .motion.bind import dog_for_motion
     from .viz.anim import motion_gif
     if not out.endswith(".gif"):
         raise InputError(f"--out '{out}' must end in .gif")
-    m = read_bvh(bvh)
     params = load_params(dog_spec) if dog_spec else DogParams("dog")
-    neutral = m.joints()[0]
-    dog = make_dog(params, joints=neutral)
-    # re-express the file's rotations on the rebuilt dog (same neutral skeleton, its own common pose)
-    import numpy as np
-    from .body.rotations import matrix_to_quat, quat_to_matrix
-    R = quat_to_matrix(m.quats)
-    delta = np.swapaxes(quat_to_matrix(m.quats[0])[None], -1, -2) @ R
-    quats = matrix_to_quat(quat_to_matrix(dog.neutral_quats)[None] @ delta)
-    quats[:, 0] = m.quats[:, 0]
-    shown = Motion(dog.offsets, quats, m.root_pos, m.translations, m.frame_time)
+    dog, shown = dog_for_motion(read_bvh(bvh), params)
     gif = motion_gif(dog, shown, max_frames=max_frames, title=Path(bvh).stem)
     atomic_write(out, lambda f: f.write(gif))
     click.echo(f"wrote {out}")
+
+
+# ------------------------------------------------------------------ render
+
+@cli.command("render")
+@click.option("--dog", "dog_spec", required=True, help="Preset or params JSON for the flesh.")
+@click.option("--motion", "motion_path", type=click.Path(dir_okay=False), required=True,
+              help="BVH (frame 0 neutral), e.g. from 'rgbddog motion generate'.")
+@click.option("--camera", default=None, help="kinect_v2 (default), azure_kinect, realsense_d435, or a JSON file.")
+@click.option("--cam-pose", default="90,15,3", show_default=True,
+              help="AZ,EL,DIST: degrees from the dog's initial heading (90 = its left), degrees up, metres.")
+@click.option("--noise", type=click.Choice(["none"]), default="none", show_default=True,
+              help="Sensor noise model (only 'none' so far: clean depth).")
+@click.option("--frames", default=None, help="START:STOP:STEP over the BVH frames (default: all).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True)
+def render(dog_spec, motion_path, camera, cam_pose, noise, frames, out_dir):
+    """Render depth and dog masks of a motion from a fixed camera, with the ground truth joints."""
+    import numpy as np
+    from .body.params import load_params
+    from .body.rotations import quat_to_matrix
+    from .io.bvh import read_bvh
+    from .motion.bind import dog_for_motion
+    from .render.camera import load_camera, orbit_pose
+    from .render.sequence import parse_frames, render_sequence
+    try:
+        az, el, dist = (float(x) for x in cam_pose.split(","))
+    except ValueError:
+        raise InputError(f"--cam-pose '{cam_pose}' must be three numbers AZ,EL,DIST") from None
+    cam = load_camera(camera)
+    params = load_params(dog_spec)
+    m = read_bvh(motion_path)
+    idx = parse_frames(frames, m.num_frames)
+    dog, m = dog_for_motion(m, params)
+    fwd = quat_to_matrix(m.quats[0, 0]) @ np.array([0.0, 0.0, 1.0])
+    heading = float(np.arctan2(fwd[0], fwd[2]))
+    target = m.root_pos.mean(0)
+    R, t = orbit_pose(target, heading, az, el, dist)
+    bar, update = _progress_bar("rendering")
+    with bar:
+        n_in = render_sequence(dog, m, cam, R, t, idx, Path(out_dir), progress=update)
+    if n_in == 0:
+        click.echo(f"warning: the dog is never fully in view; move the camera (--cam-pose) further away", err=True)
+    click.echo(f"wrote {len(idx)} frames to {out_dir} ({n_in} with every joint in view)")
 
 
 def main(argv=None):

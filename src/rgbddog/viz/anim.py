@@ -9,15 +9,8 @@ from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics, linear_blend_skinning
 from ..body.skeleton import PARENTS
 from ..io.bvh import Motion
+from ..render.scene import box_mesh
 from .meshplot import draw_mesh, draw_skeleton, project
-
-
-def _box_mesh(centre, size):
-    """A box as 8 vertices and 12 triangles (outward normals)."""
-    c, h = np.asarray(centre, float), 0.5 * np.asarray(size, float)
-    v = c + h * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    return v, np.array([t for a, b, c_, d in quads for t in ((a, b, c_), (a, c_, d))])
 
 
 def motion_gif(dog: Dog, motion: Motion, max_frames: int = 60, azimuth: float = -60.0, elevation: float = 15.0,
@@ -44,7 +37,7 @@ def motion_gif(dog: Dog, motion: Motion, max_frames: int = 60, azimuth: float = 
         gp = project(g, azimuth, elevation)
         ax.plot(gp[:, 0], gp[:, 1], color="0.7", lw=0.8)
         for box in props:
-            bv, bf = _box_mesh(box.centre, box.size)
+            bv, bf = box_mesh(box.centre, box.size)
             draw_mesh(ax, bv, bf, azimuth, elevation, color=(0.6, 0.65, 0.7))
         draw_mesh(ax, verts[k], dog.faces, azimuth, elevation)
         draw_skeleton(ax, joints[k], PARENTS, azimuth, elevation, color=(0.6, 0.0, 0.0))

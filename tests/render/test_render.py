@@ -1,0 +1,122 @@
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from rgbddog.errors import InputError
+from rgbddog.render.camera import KINECT_V2, Intrinsics, load_camera, look_at, orbit_pose, project
+from rgbddog.render.raster import rasterize
+from rgbddog.render.scene import render_depth
+
+
+def test_look_at_uses_opencv_axes():
+    R, t = look_at([0, 1, -3], [0, 1, 0])
+    p = R @ np.array([0.0, 1.0, 0.0]) + t
+    assert np.allclose(p, [0, 0, 3])                          # target straight ahead
+    assert (R @ [0, 1, 0])[1] < 0                              # world up is image up (camera y down)
+    assert np.allclose(R @ R.T, np.eye(3)) and np.isclose(np.linalg.det(R), 1)
+
+
+def test_orbit_azimuth_90_is_the_dogs_left():
+    R, t = orbit_pose(np.zeros(3), 0.0, 90.0, 0.0, 2.0)
+    eye = -R.T @ t
+    assert np.allclose(eye, [2, 0, 0], atol=1e-9)              # x is the dog's left
+    R, t = orbit_pose(np.zeros(3), 0.0, 0.0, 30.0, 2.0)
+    eye = -R.T @ t
+    assert eye[2] > 0 and eye[1] > 0
+
+
+def test_plane_depth_is_exact_and_perspective_correct():
+    cam = Intrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    # a tilted plane z = 2 + 0.5 x in camera coordinates, as two big triangles
+    v = np.array([[-3, -3, 0.5], [3, -3, 3.5], [3, 3, 3.5], [-3, 3, 0.5]], float)
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    depth, lab = rasterize(v, f, np.array([1, 1]), cam)
+    u, w = np.meshgrid(np.arange(64), np.arange(48))
+    # ray (xn, yn, 1) * z hits the plane when z = 2 + 0.5 xn z
+    xn = (u - 32.0) / 50.0
+    z_true = 2.0 / (1 - 0.5 * xn)
+    ok = lab == 1
+    assert ok.mean() > 0.9
+    assert np.abs(depth[ok] - z_true[ok]).max() < 1e-9
+
+
+def test_nearest_surface_wins():
+    cam = Intrinsics(32, 32, 30.0, 30.0, 16.0, 16.0)
+    quad = lambda z: np.array([[-1, -1, z], [1, -1, z], [1, 1, z], [-1, 1, z]], float)
+    v = np.concatenate([quad(3.0), quad(2.0)])
+    f = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    depth, lab = rasterize(v, f, np.array([1, 1, 2, 2]), cam)
+    assert depth[16, 16] == pytest.approx(2.0) and lab[16, 16] == 2
+
+
+def test_dog_render_mask_and_floor(dogs):
+    dog = dogs["beagle"]
+    R, t = orbit_pose(dog.neutral_joints[0], 0.0, 90.0, 15.0, 2.0)
+    depth, mask = render_depth(dog.neutral_vertices, dog.faces, KINECT_V2, R, t)
+    assert mask.sum() > 2000 and (depth[mask] > 1.5).all() and (depth[mask] < 2.5).all()
+    assert (depth[~mask] > 0).mean() > 0.3                     # the floor shows in the depth, not in the mask
+    root_cam = R @ dog.neutral_joints[0] + t
+    u, v = np.round(project(root_cam, KINECT_V2)).astype(int)
+    assert mask[v, u] and depth[v, u] < root_cam[2]            # the body's surface is in front of its root joint
+
+
+def test_camera_files(tmp_path):
+    assert load_camera(None) == KINECT_V2 and load_camera("azure_kinect").width == 640
+    (tmp_path / "c.json").write_text(json.dumps({"width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240}))
+    assert load_camera(str(tmp_path / "c.json")).fx == 500
+    for bad in ('{"width": 640}', "not json", json.dumps({"width": 640, "height": 480, "fx": -1, "fy": 5, "cx": 1, "cy": 1})):
+        (tmp_path / "b.json").write_text(bad)
+        with pytest.raises(InputError):
+            load_camera(str(tmp_path / "b.json"))
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "rgbddog", *args], capture_output=True, text=True)
+
+
+def test_render_cli_writes_the_documented_files(tmp_path):
+    bvh = tmp_path / "m.bvh"
+    assert run("motion", "generate", "walk", "--dog", "beagle", "--seconds", "0.5", "--out", str(bvh)).returncode == 0
+    r = run("render", "--dog", "beagle", "--motion", str(bvh), "--cam-pose", "60,20,2.5", "--frames", "0:100:10",
+            "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    names = sorted(p.name for p in (out / "depth").iterdir())
+    assert names == [f"{i:06d}.png" for i in range(0, 31, 10)]           # STOP past the end: to the end
+    d = np.array(Image.open(out / "depth" / names[1]))
+    assert d.dtype == np.uint16 and d.shape == (424, 512) and 1000 < d[d > 0].min()
+    intr = json.loads((out / "intrinsics.json").read_text())
+    assert {"width", "height", "fx", "fy", "cx", "cy"} <= set(intr)
+    rows = list(csv.reader(open(out / "gt.csv")))
+    assert rows[0][:7] == ["frame", "in_view", "root_x", "root_y", "root_z", "root_u", "root_v"]
+    assert len(rows[0]) == 2 + 43 * 5 and len(rows) == 5
+    r1 = [float(x) for x in rows[2]]
+    x, y, z, u, v = r1[2:7]
+    assert abs(u - (intr["fx"] * x / z + intr["cx"])) < 1e-3 and abs(v - (intr["fy"] * y / z + intr["cy"])) < 1e-3
+    m = np.array(Image.open(out / "mask" / names[1]))
+    assert m[int(round(v)), int(round(u))] == 255
+
+
+def test_render_cli_bad_input(tmp_path):
+    bvh = tmp_path / "m.bvh"
+    run("motion", "generate", "walk", "--dog", "beagle", "--seconds", "0.5", "--out", str(bvh))
+    (tmp_path / "cam.json").write_text("{}")
+    r = run("render", "--dog", "beagle", "--motion", str(bvh), "--camera", str(tmp_path / "cam.json"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "camera file" in r.stderr
+    r = run("render", "--dog", "beagle", "--motion", str(bvh), "--cam-pose", "90,95,3", "--out", str(tmp_path / "o2"))
+    assert r.returncode == 2 and "elevation" in r.stderr and not (tmp_path / "o2").exists()
+
+
+def test_a_camera_looking_away_is_refused_before_writing(tmp_path, dogs):
+    from rgbddog.io.bvh import neutral_motion
+    from rgbddog.render.sequence import render_sequence
+    dog = dogs["beagle"]
+    R, t = look_at(dog.neutral_joints[0] + [0, 0, 2.0], dog.neutral_joints[0] + [0, 0, 5.0])   # dog behind the camera
+    with pytest.raises(InputError, match="outside"):
+        render_sequence(dog, neutral_motion(dog), KINECT_V2, R, t, range(1), tmp_path / "o")
+    assert not (tmp_path / "o").exists()
