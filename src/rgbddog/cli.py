@@ -250,7 +250,7 @@ def render(dog_spec, motion_path, camera, cam_pose, noise, frames, out_dir):
     with bar:
         n_in = render_sequence(dog, m, cam, R, t, idx, Path(out_dir), progress=update)
     if n_in == 0:
-        click.echo(f"warning: the dog is never fully in view; move the camera (--cam-pose) further away", err=True)
+        click.echo("warning: the dog is never fully in view; move the camera (--cam-pose) further away", err=True)
     click.echo(f"wrote {len(idx)} frames to {out_dir} ({n_in} with every joint in view)")
 
 
