@@ -17,6 +17,7 @@ from rgbddog.body.kinematics import forward_kinematics, linear_blend_skinning
 from rgbddog.body.params import preset
 from rgbddog.motion.generate import ActionSpec, generate
 from rgbddog.render.camera import KINECT_V2, orbit_pose
+from rgbddog.render.noise import apply_kinect_v2
 from rgbddog.render.scene import render_depth
 from rgbddog.render.sequence import depth_png, mask_png
 
@@ -31,7 +32,8 @@ def main():
     R, t = orbit_pose(motion.root_pos.mean(0), 0.0, 90.0, 15.0, 3.0)
     _, T = forward_kinematics(motion.offsets, motion.quats, motion.root_pos, motion.translations)
     render_depth(dog.neutral_vertices, dog.faces, cam, R, t)   # compile numba once
-    times = {"skin": 0.0, "raster": 0.0, "png": 0.0}
+    times = {"skin": 0.0, "raster": 0.0, "noise": 0.0, "png": 0.0}
+    rng = np.random.default_rng(0)
     last = None
     for k in range(motion.num_frames):
         s = time.perf_counter()
@@ -41,13 +43,17 @@ def main():
         depth, mask = render_depth(verts, dog.faces, cam, R, t)
         times["raster"] += time.perf_counter() - s
         s = time.perf_counter()
-        depth_png(depth), mask_png(mask)
+        noisy = apply_kinect_v2(depth, cam.fx, cam.fy, cam.cx, cam.cy, rng)
+        times["noise"] += time.perf_counter() - s
+        s = time.perf_counter()
+        depth_png(noisy), mask_png(mask)
         times["png"] += time.perf_counter() - s
         last = (verts, depth, mask)
     n = motion.num_frames
     total = sum(times.values())
     print(f"z-buffer (numba): skin {1e3 * times['skin'] / n:.2f} ms, raster {1e3 * times['raster'] / n:.2f} ms, "
-          f"png {1e3 * times['png'] / n:.2f} ms per frame -> {n / total:.1f} frames/s on one core")
+          f"kinect_v2 noise {1e3 * times['noise'] / n:.2f} ms, png {1e3 * times['png'] / n:.2f} ms per frame "
+          f"-> {n / total:.1f} frames/s on one core")
     try:
         import trimesh
         from trimesh.ray.ray_pyembree import RayMeshIntersector

@@ -220,11 +220,12 @@ def motion_view(bvh, dog_spec, out, max_frames):
 @click.option("--camera", default=None, help="kinect_v2 (default), azure_kinect, realsense_d435, or a JSON file.")
 @click.option("--cam-pose", default="90,15,3", show_default=True,
               help="AZ,EL,DIST: degrees from the dog's initial heading (90 = its left), degrees up, metres.")
-@click.option("--noise", type=click.Choice(["none"]), default="none", show_default=True,
-              help="Sensor noise model (only 'none' so far: clean depth).")
+@click.option("--noise", type=click.Choice(["none", "kinect_v2"]), default="none", show_default=True,
+              help="Sensor noise model: none (clean) or kinect_v2 (axial, lateral, flying pixels, dropouts).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Noise seed.")
 @click.option("--frames", default=None, help="START:STOP:STEP over the BVH frames (default: all).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True)
-def render(dog_spec, motion_path, camera, cam_pose, noise, frames, out_dir):
+def render(dog_spec, motion_path, camera, cam_pose, noise, seed, frames, out_dir):
     """Render depth and dog masks of a motion from a fixed camera, with the ground truth joints."""
     import numpy as np
     from .body.params import load_params
@@ -248,7 +249,7 @@ def render(dog_spec, motion_path, camera, cam_pose, noise, frames, out_dir):
     R, t = orbit_pose(target, heading, az, el, dist)
     bar, update = _progress_bar("rendering")
     with bar:
-        n_in = render_sequence(dog, m, cam, R, t, idx, Path(out_dir), progress=update)
+        n_in = render_sequence(dog, m, cam, R, t, idx, Path(out_dir), progress=update, noise=noise, seed=seed)
     if n_in == 0:
         click.echo("warning: the dog is never fully in view; move the camera (--cam-pose) further away", err=True)
     click.echo(f"wrote {len(idx)} frames to {out_dir} ({n_in} with every joint in view)")

@@ -120,3 +120,32 @@ def test_a_camera_looking_away_is_refused_before_writing(tmp_path, dogs):
     with pytest.raises(InputError, match="outside"):
         render_sequence(dog, neutral_motion(dog), KINECT_V2, R, t, range(1), tmp_path / "o")
     assert not (tmp_path / "o").exists()
+
+
+def test_kinect_axial_noise_follows_the_stated_curve():
+    from dataclasses import replace
+    from rgbddog.render.noise import KinectV2Noise, apply_kinect_v2
+    cam = KINECT_V2
+    model = replace(KinectV2Noise(), holes_per_image=0.0)
+    for z in (1.0, 2.0, 3.0):
+        v = np.array([[-20, -20, z], [20, -20, z], [20, 20, z], [-20, 20, z]], float)
+        clean, _ = rasterize(v, np.array([[0, 1, 2], [0, 2, 3]]), np.array([1, 1]), cam)
+        noisy = apply_kinect_v2(clean, cam.fx, cam.fy, cam.cx, cam.cy, np.random.default_rng(0), model)
+        centre = (slice(50, -50), slice(50, -50))
+        diff = (noisy - clean)[centre]
+        sigma = np.sqrt(diff.std() ** 2 - 1e-6 / 12)        # remove the 1 mm quantisation's share
+        assert abs(sigma - model.sigma(z)) < 0.1 * model.sigma(z), (z, sigma, model.sigma(z))
+
+
+def test_kinect_noise_edges_range_and_dropouts(dogs):
+    from rgbddog.render.noise import apply_kinect_v2
+    dog = dogs["beagle"]
+    R, t = orbit_pose(dog.neutral_joints[0], 0.0, 90.0, 15.0, 2.0)
+    clean, mask = render_depth(dog.neutral_vertices, dog.faces, KINECT_V2, R, t)
+    noisy = apply_kinect_v2(clean, KINECT_V2.fx, KINECT_V2.fy, KINECT_V2.cx, KINECT_V2.cy, np.random.default_rng(1))
+    assert (noisy[clean > 5.0] == 0).all()                       # beyond the working range: no reading
+    assert np.allclose(noisy * 1000, np.round(noisy * 1000))     # whole millimetres
+    # mixed pixels: some readings between the dog and the floor behind it, where neither surface is
+    between = (noisy > 0) & (clean > 0) & ~mask & (np.abs(noisy - clean) > 0.05) & (clean < 4.0)
+    assert between.sum() > 5
+    assert (noisy[mask] > 0).mean() > 0.8                        # the dog is mostly still there

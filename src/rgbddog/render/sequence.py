@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..io.bvh import Motion
 from ..io.files import atomic_write, atomic_write_text
 from .camera import Intrinsics, intrinsics_dict, project
+from .noise import apply_kinect_v2
 from .scene import render_depth
 
 
@@ -66,9 +67,15 @@ def gt_header() -> list[str]:
     return cols
 
 
+NOISE_MODELS = ("none", "kinect_v2")
+
+
 def render_sequence(dog: Dog, motion: Motion, cam: Intrinsics, R: np.ndarray, t: np.ndarray, frames: range,
-                    out_dir: Path, props=(), progress=None) -> int:
-    """Render the frames; returns how many had every joint inside the image."""
+                    out_dir: Path, props=(), progress=None, noise: str = "none", seed: int = 0) -> int:
+    """Render the frames; returns how many had every joint inside the image.
+    noise: "none" (clean) or "kinect_v2" (render.noise), seeded per frame by (seed, frame)."""
+    if noise not in NOISE_MODELS:
+        raise InputError(f"noise model '{noise}' is not one of {', '.join(NOISE_MODELS)}")
     out_dir = Path(out_dir)
     idx = np.asarray(list(frames))
     joints, transforms = forward_kinematics(motion.offsets, motion.quats[idx], motion.root_pos[idx],
@@ -85,6 +92,8 @@ def render_sequence(dog: Dog, motion: Motion, cam: Intrinsics, R: np.ndarray, t:
     for k, f in enumerate(idx):
         verts = linear_blend_skinning(dog.vertices_common, dog.weights, transforms[k:k + 1], dog.rest_joints)[0]
         depth, mask = render_depth(verts, dog.faces, cam, R, t, props)
+        if noise == "kinect_v2":
+            depth = apply_kinect_v2(depth, cam.fx, cam.fy, cam.cx, cam.cy, np.random.default_rng([seed, int(f)]))
         name = f"{f:06d}.png"
         atomic_write(out_dir / "depth" / name, lambda fh: fh.write(depth_png(depth)))
         atomic_write(out_dir / "mask" / name, lambda fh: fh.write(mask_png(mask)))
