@@ -255,6 +255,68 @@ def render(dog_spec, motion_path, camera, cam_pose, noise, seed, frames, out_dir
     click.echo(f"wrote {len(idx)} frames to {out_dir} ({n_in} with every joint in view)")
 
 
+# ------------------------------------------------------------------ dataset
+
+@cli.group()
+def dataset():
+    """Synthetic training data: generate (resumable, sharded) and show."""
+
+
+@dataset.command("generate")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), required=True, help="Dataset config JSON.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True)
+@click.option("--workers", type=int, default=1, show_default=True, help="Local worker processes.")
+@click.option("--shard", "shard_spec", default=None, help="i/N: build only this share of the shards (cluster arrays).")
+def dataset_generate(config_path, out_dir, workers, shard_spec):
+    """Render dogs x motions (x mirrors) x cameras into HDF5 shards; rerun to resume after a kill."""
+    from .data.dataset import DatasetConfig, generate_dataset, select_shards
+    cfg = DatasetConfig.from_file(config_path)
+    shards = select_shards(len(cfg.units()), shard_spec)
+    if workers < 1:
+        raise InputError("--workers must be 1 or more")
+    bar, update = _progress_bar("shards")
+    with bar:
+        counts = generate_dataset(cfg, Path(out_dir), shards, workers, progress=update)
+    click.echo(f"{out_dir}: {counts['built']} shards built, {counts['skipped_finished']} already finished "
+               f"(of {counts['shards']} for this run)")
+
+
+@dataset.command("show")
+@click.argument("data_dir", type=click.Path(file_okay=False))
+@click.option("--index", type=int, default=0, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="PNG to write.")
+def dataset_show(data_dir, index, out):
+    """Draw one sample: the network's input crop with its joints and one heatmap."""
+    import io
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from .body.skeleton import PARENTS
+    from .data.dataset import load_sample
+    from .data.targets import heatmaps
+    from .io.files import atomic_write
+    if index < 0:
+        raise InputError("--index must be 0 or more")
+    s = load_sample(Path(data_dir), index)
+    j = s["j256"]
+    fig, ax = plt.subplots(1, 2, figsize=(9, 4.5))
+    d = s["depth"].astype(float)
+    ax[0].imshow(np.where(d > 0, d, np.nan), cmap="viridis")
+    for c, p in enumerate(PARENTS):
+        if p >= 0:
+            ax[0].plot(j[[p, c], 0], j[[p, c], 1], color="r", lw=0.8)
+    ax[0].set_title(f"{s['dog']} {s['action']}{' (mirrored)' if s['mirrored'] else ''}, frame {s['frame']}")
+    ax[1].imshow(heatmaps(j).reshape(43, 3, 64, 64)[:, 0].max(0), cmap="magma")
+    ax[1].set_title("xy heatmaps (max over joints)")
+    for a in ax:
+        a.set_axis_off()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    atomic_write(out, lambda f: f.write(buf.getvalue()))
+    click.echo(f"wrote {out}")
+
+
 def main(argv=None):
     """Entry point: click, with our input errors as one line and exit code 2."""
     try:

@@ -1,0 +1,240 @@
+"""Synthetic training data: dogs x motions (and mirror images) x cameras -> HDF5 shards.
+
+A config (JSON) names the dogs (presets and random seeds), the motions
+(generated actions, and optionally BVH files), the camera rig, the noise and
+the splits. The work is cut into shards, one per (dog, motion, mirrored)
+unit; each shard renders its frames from every rig camera and keeps a frame
+only when all joints project inside the image (the paper's rule). A shard is
+written to a temporary name and renamed when complete, so a killed run
+leaves only finished, verified shards, and rerunning skips them.
+
+Per sample a shard stores: the masked depth crop (uint16 mm, size x size),
+the dog mask crop, the crop transform (a, bx, by), J3D256, joints in camera
+space (m), their full-image pixels, the camera (intrinsics and pose), and the
+frame index; per shard the dog, motion, split and mirrored flag. Heatmaps are
+made on the fly from J3D256 (`targets.heatmaps`).
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..body.dog import make_dog
+from ..body.kinematics import forward_kinematics, linear_blend_skinning
+from ..body.params import load_params, random_params
+from ..errors import InputError
+from ..motion.generate import ACTIONS, ActionSpec, generate
+from ..motion.poseset import mirror_motion
+from ..render.camera import SENSORS, Intrinsics, orbit_pose, project
+from ..render.noise import apply_kinect_v2
+from ..render.scene import render_depth
+from .targets import crop_image, crop_transform, normalise_joints
+
+FORMAT = "rgbddog-shard-v1"
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """See docs/rendering.md for an example file."""
+    dogs: tuple[str, ...] = ("labrador", "beagle")
+    random_dogs: int = 0                     # plus random dogs, seeds 0..N-1
+    actions: tuple[str, ...] = ("walk", "trot")
+    seconds: float = 2.0
+    frame_step: int = 6                      # every k-th frame of each motion (60 fps -> 10 fps)
+    cameras: int = 8                         # rig size (the paper: up to 30)
+    camera_distance: tuple[float, float] = (1.5, 4.0)
+    camera_elevation: tuple[float, float] = (0.0, 45.0)
+    sensor: str = "kinect_v2"
+    noise: str = "kinect_v2"
+    mirror: bool = True
+    crop_size: int = 256
+    test_dogs: tuple[str, ...] = ()
+    test_actions: tuple[str, ...] = ()
+    seed: int = 0
+
+    @staticmethod
+    def from_file(path: str | Path) -> "DatasetConfig":
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"dataset config '{path}' not found")
+        try:
+            d = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise InputError(f"dataset config '{path}' is not valid JSON ({e})") from None
+        known = set(DatasetConfig.__dataclass_fields__)
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputError(f"dataset config: unknown key(s) {unknown}; valid: {sorted(known)}")
+        for k in ("dogs", "actions", "test_dogs", "test_actions", "camera_distance", "camera_elevation"):
+            if k in d:
+                d[k] = tuple(d[k])
+        cfg = DatasetConfig(**d)
+        return cfg.validate()
+
+    def validate(self) -> "DatasetConfig":
+        for a in self.actions:
+            if a not in ACTIONS:
+                raise InputError(f"dataset config: unknown action '{a}'; choose from {', '.join(ACTIONS)}")
+        if self.sensor not in SENSORS:
+            raise InputError(f"dataset config: unknown sensor '{self.sensor}'; choose from {', '.join(SENSORS)}")
+        if self.noise not in ("none", "kinect_v2"):
+            raise InputError("dataset config: noise must be 'none' or 'kinect_v2'")
+        if not 1 <= self.cameras <= 64 or self.frame_step < 1 or self.crop_size < 32:
+            raise InputError("dataset config: need 1..64 cameras, frame_step >= 1, crop_size >= 32")
+        for name in self.dogs:
+            load_params(name)
+        return self
+
+    def units(self) -> list[tuple[str, str, bool]]:
+        """Every (dog, action, mirrored) shard, in a fixed order."""
+        dogs = list(self.dogs) + [f"random:{i}" for i in range(self.random_dogs)]
+        return [(d, a, m) for d in dogs for a in self.actions for m in ((False, True) if self.mirror else (False,))]
+
+
+def rig(cfg: DatasetConfig, target: np.ndarray, heading: float, unit_seed: int):
+    """Camera poses around a motion: random azimuth, elevation and distance per camera (seeded)."""
+    rng = np.random.default_rng([cfg.seed, unit_seed, 7])
+    poses = []
+    for k in range(cfg.cameras):
+        az = 360.0 * (k + rng.uniform()) / cfg.cameras                      # spread all round
+        el = rng.uniform(*cfg.camera_elevation)
+        dist = rng.uniform(*cfg.camera_distance)
+        jitter = rng.normal(0, 0.1, 3) * [1, 0.3, 1]
+        poses.append(orbit_pose(target + jitter, heading, az, el, dist))
+    return poses
+
+
+def _dog_params(name: str):
+    if name.startswith("random:"):
+        return random_params(int(name.split(":")[1]))
+    return load_params(name)
+
+
+def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
+    """Render shard `index` of cfg.units() to out_dir/shard_XXXXX.h5 (atomic); returns its path."""
+    import h5py
+
+    dog_name, action, mirrored = cfg.units()[index]
+    final = Path(out_dir) / f"shard_{index:05d}.h5"
+    dog = make_dog(_dog_params(dog_name))
+    motion, props = generate(dog, ActionSpec(action, cfg.seconds, seed=cfg.seed + index))
+    if mirrored:
+        motion = mirror_motion(motion)
+        props = tuple(type(b)((-b.centre[0], b.centre[1], b.centre[2]), b.size) for b in props)
+    cam: Intrinsics = SENSORS[cfg.sensor]
+    frames = np.arange(0, motion.num_frames, cfg.frame_step)
+    joints, T = forward_kinematics(motion.offsets, motion.quats[frames], motion.root_pos[frames],
+                                   motion.translations[frames])
+    heading = 0.0
+    poses = rig(cfg, motion.root_pos.mean(0), heading, index)
+    rng = np.random.default_rng([cfg.seed, index, 11])
+    S = cfg.crop_size
+    buf = {k: [] for k in ("depth", "mask", "crop", "j256", "joints_cam", "uv", "R", "t", "frame", "camera")}
+    for k, f in enumerate(frames):
+        verts = linear_blend_skinning(dog.vertices_common, dog.weights, T[k:k + 1], dog.rest_joints)[0]
+        for c, (R, t) in enumerate(poses):
+            jc = joints[k] @ R.T + t
+            uv = project(jc, cam)
+            if not ((uv[:, 0] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= cam.height - 1)
+                    & (jc[:, 2] > 0.3)).all():
+                continue
+            depth, mask = render_depth(verts, dog.faces, cam, R, t, props)
+            if not mask.any():
+                continue
+            if cfg.noise == "kinect_v2":
+                depth = apply_kinect_v2(depth, cam.fx, cam.fy, cam.cx, cam.cy, rng)
+            tf = crop_transform(mask, S)
+            crop_d = crop_image(depth, mask, tf)
+            crop_m = crop_image(mask.astype(float), mask, tf) > 0
+            buf["depth"].append(np.clip(np.round(crop_d * 1000), 0, 65535).astype(np.uint16))
+            buf["mask"].append(crop_m)
+            buf["crop"].append([tf.a, tf.bx, tf.by])
+            buf["j256"].append(normalise_joints(uv, jc[:, 2], tf))
+            buf["joints_cam"].append(jc)
+            buf["uv"].append(uv)
+            buf["R"].append(R)
+            buf["t"].append(t)
+            buf["frame"].append(int(f))
+            buf["camera"].append(c)
+    split = "test" if (dog_name in cfg.test_dogs or action in cfg.test_actions) else "train"
+    tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    n = len(buf["frame"])
+    with h5py.File(tmp, "w") as h:
+        opts = dict(compression="gzip", compression_opts=4, chunks=True) if n else {}
+        for key, vals in buf.items():
+            arr = np.asarray(vals)
+            if n == 0:
+                arr = np.zeros((0,) + {"depth": (S, S), "mask": (S, S), "crop": (3,), "j256": (43, 3),
+                                       "joints_cam": (43, 3), "uv": (43, 2), "R": (3, 3), "t": (3,)}.get(key, ()))
+            h.create_dataset(key, data=arr, **(opts if arr.ndim > 1 else {}))
+        h.attrs.update(format=FORMAT, dog=dog_name, action=action, mirrored=bool(mirrored), split=split,
+                       samples=n, intrinsics=json.dumps(cam.__dict__), config=json.dumps(cfg.__dict__, default=list))
+    os.replace(tmp, final)
+    return final
+
+
+def shard_ok(path: Path) -> bool:
+    """A finished shard: it opens, has our format and as many samples as it says."""
+    import h5py
+    try:
+        with h5py.File(path, "r") as h:
+            return h.attrs.get("format") == FORMAT and h["frame"].shape[0] == int(h.attrs["samples"])
+    except (OSError, KeyError):
+        return False
+
+
+def select_shards(total: int, shard_spec: str | None) -> list[int]:
+    """'--shard i/N': this process's share of the shards (index % N == i); None: all."""
+    if not shard_spec:
+        return list(range(total))
+    try:
+        i, n = (int(x) for x in shard_spec.split("/"))
+    except ValueError:
+        raise InputError(f"--shard '{shard_spec}' must be i/N, e.g. 0/4") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise InputError(f"--shard {shard_spec}: need 0 <= i < N")
+    return [k for k in range(total) if k % n == i]
+
+
+def generate_dataset(cfg: DatasetConfig, out_dir: Path, shards: list[int], workers: int = 1, progress=None) -> dict:
+    """Build the shards that are not already finished (resumable). Returns counts."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.json").write_text(json.dumps(cfg.__dict__, indent=2, default=list) + "\n")
+    for stale in out_dir.glob(".shard_*.tmp"):        # a killed run's half-written shard
+        stale.unlink()
+    todo = [i for i in shards if not ((out_dir / f"shard_{i:05d}.h5").exists()
+                                      and shard_ok(out_dir / f"shard_{i:05d}.h5"))]
+    done = len(shards) - len(todo)
+    if workers <= 1:
+        for k, i in enumerate(todo):
+            build_shard(cfg, i, out_dir)
+            if progress:
+                progress(k + 1, len(todo))
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        with ProcessPoolExecutor(workers) as ex:
+            futures = [ex.submit(build_shard, cfg, i, out_dir) for i in todo]
+            for k, fut in enumerate(as_completed(futures)):
+                fut.result()
+                if progress:
+                    progress(k + 1, len(todo))
+    return {"shards": len(shards), "skipped_finished": done, "built": len(todo)}
+
+
+def load_sample(out_dir: Path, index: int) -> dict:
+    """Sample `index` counted over the shards in order: arrays and the shard's attributes."""
+    import h5py
+    for path in sorted(Path(out_dir).glob("shard_*.h5")):
+        with h5py.File(path, "r") as h:
+            n = h["frame"].shape[0]
+            if index < n:
+                return {k: h[k][index] for k in h.keys()} | dict(h.attrs)
+            index -= n
+    raise InputError(f"sample index out of range: the dataset in '{out_dir}' has fewer samples")
+
