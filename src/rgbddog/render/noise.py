@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -50,52 +51,85 @@ class KinectV2Noise:
         return (self.axial_a + self.axial_b * (np.asarray(z) - 0.5) ** 2) * (1 + self.axial_angle * np.tan(theta) ** 2)
 
 
-def incidence_angle(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
-    """Angle (rad) between each pixel's ray and the surface normal estimated from the depth's gradients."""
-    H, W = depth.shape
-    u, v = np.meshgrid(np.arange(W), np.arange(H))
-    X = np.stack([(u - cx) / fx * depth, (v - cy) / fy * depth, depth], -1)
-    du = np.gradient(X, axis=1)
-    dv = np.gradient(X, axis=0)
-    n = np.cross(du, dv)
-    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    ray = X / np.maximum(np.linalg.norm(X, axis=-1, keepdims=True), 1e-12)
-    return np.arccos(np.clip(np.abs((n * ray).sum(-1)), 0.0, 1.0))
+@njit(cache=True)
+def _seed(seed):
+    np.random.seed(seed)
+
+
+@njit(cache=True, fastmath=True)
+def _noise_kernel(d, fx, fy, cx, cy, a0, ab, aang, lat_p, fly_jump, fly_p, drop0, drop1, rmin, rmax):
+    """One pass per pixel: normal from the neighbours, edges, flying and lateral pixels,
+    axial noise, grazing and range dropouts (numba's RNG, seeded by `_seed`)."""
+    H, W = d.shape
+    out = np.zeros((H, W))
+    for y in range(H):
+        for x in range(W):
+            z = d[y, x]
+            if z <= 0:
+                continue
+            # 4-neighbours (edge-clamped)
+            zl = d[y, max(x - 1, 0)]
+            zr = d[y, min(x + 1, W - 1)]
+            zu = d[max(y - 1, 0), x]
+            zd = d[min(y + 1, H - 1), x]
+            nearer = 1e9
+            jump = 0.0
+            for zn in (zl, zr, zu, zd):
+                jump = max(jump, abs(zn - z))
+                if zn > 0 and zn < nearer:
+                    nearer = zn
+            edge = jump > fly_jump
+            # incidence angle from central differences of the back-projected points (flat where a neighbour is missing)
+            zl_ = zl if zl > 0 else z
+            zr_ = zr if zr > 0 else z
+            zu_ = zu if zu > 0 else z
+            zd_ = zd if zd > 0 else z
+            ux = ((x + 1 - cx) / fx * zr_ - (x - 1 - cx) / fx * zl_) * 0.5
+            uy = ((y - cy) / fy) * (zr_ - zl_) * 0.5
+            uz = (zr_ - zl_) * 0.5
+            vx = ((x - cx) / fx) * (zd_ - zu_) * 0.5
+            vy = ((y + 1 - cy) / fy * zd_ - (y - 1 - cy) / fy * zu_) * 0.5
+            vz = (zd_ - zu_) * 0.5
+            nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            px, py, pz = (x - cx) / fx * z, (y - cy) / fy * z, z
+            nn = np.sqrt(nx * nx + ny * ny + nz * nz) * np.sqrt(px * px + py * py + pz * pz)
+            c = abs(nx * px + ny * py + nz * pz) / nn if nn > 0 else 1.0
+            theta = np.arccos(min(c, 1.0))
+            val = z
+            if edge:
+                if nearer < z - fly_jump and np.random.random() < fly_p:
+                    m = np.random.random()
+                    val = m * z + (1 - m) * nearer
+                elif np.random.random() < lat_p:
+                    k = np.random.randint(4)
+                    val = (zl, zr, zu, zd)[k]
+                    if val <= 0:
+                        continue
+            t2 = np.tan(min(theta, 1.396)) ** 2
+            sigma = (a0 + ab * (val - 0.5) ** 2) * (1 + aang * t2)
+            val += np.random.standard_normal() * sigma
+            p_drop = min(max((theta - drop0) / (drop1 - drop0), 0.0), 1.0)
+            if np.random.random() < p_drop or val < rmin or val > rmax:
+                continue
+            out[y, x] = val
+    return out
 
 
 def apply_kinect_v2(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, rng: np.random.Generator,
                     model: KinectV2Noise = KinectV2Noise()) -> np.ndarray:
-    """Noisy copy of a clean depth image (metres, 0 = no reading), quantised to mm."""
-    d = depth.astype(np.float64).copy()
-    valid = d > 0
-    theta = np.where(valid, incidence_angle(np.where(valid, d, 1.0), fx, fy, cx, cy), 0.0)
-    # edges: a jump to a 4-neighbour (or a missing neighbour)
-    pad = np.pad(d, 1, mode="edge")
-    neigh = np.stack([pad[:-2, 1:-1], pad[2:, 1:-1], pad[1:-1, :-2], pad[1:-1, 2:]])
-    jump = np.abs(neigh - d[None])
-    edge = valid & (jump.max(0) > model.flying_jump)
-    # flying pixels: on the far side of a jump, somewhere between the two surfaces
-    nearer = np.where(neigh > 0, neigh, np.inf).min(0)
-    far_side = edge & (nearer < d - model.flying_jump)
-    fly = far_side & (rng.random(d.shape) < model.flying_p)
-    mix = rng.random(d.shape)
-    out = np.where(fly, mix * d + (1 - mix) * nearer, d)
-    # lateral: ragged edges
-    lat = edge & ~fly & (rng.random(d.shape) < model.lateral_p)
-    pick = rng.integers(0, 4, size=d.shape)
-    out = np.where(lat, np.take_along_axis(neigh, pick[None], 0)[0], out)
-    # axial noise
-    out = out + rng.standard_normal(d.shape) * model.sigma(out, np.minimum(theta, np.radians(80)))
-    # dropouts: grazing angles, range, holes
-    a0, a1 = np.radians(model.drop_angle_start), np.radians(model.drop_angle_end)
-    p_drop = np.clip((theta - a0) / (a1 - a0), 0.0, 1.0)
-    drop = rng.random(d.shape) < p_drop
-    drop |= (out < model.range_min) | (out > model.range_max)
-    H, W = d.shape
-    yy, xx = np.mgrid[0:H, 0:W]
-    for _ in range(rng.poisson(model.holes_per_image)):
+    """Noisy copy of a clean depth image (metres, 0 = no reading), quantised to mm.
+    Deterministic for a given `rng` state."""
+    _seed(int(rng.integers(0, 2**31 - 1)))
+    m = model
+    out = _noise_kernel(np.ascontiguousarray(depth, dtype=np.float64), fx, fy, cx, cy, m.axial_a, m.axial_b,
+                        m.axial_angle, m.lateral_p, m.flying_jump, m.flying_p, np.radians(m.drop_angle_start),
+                        np.radians(m.drop_angle_end), m.range_min, m.range_max)
+    H, W = depth.shape
+    for _ in range(rng.poisson(m.holes_per_image)):          # random holes
         cy0, cx0 = rng.integers(0, H), rng.integers(0, W)
-        r = rng.uniform(1.0, 2.0) * model.hole_radius_px
-        drop |= (yy - cy0) ** 2 + (xx - cx0) ** 2 < r * r
-    out = np.where(valid & ~drop, out, 0.0)
+        r = rng.uniform(1.0, 2.0) * m.hole_radius_px
+        y0, y1 = max(int(cy0 - r), 0), min(int(cy0 + r) + 1, H)
+        x0, x1 = max(int(cx0 - r), 0), min(int(cx0 + r) + 1, W)
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        out[y0:y1, x0:x1][(yy - cy0) ** 2 + (xx - cx0) ** 2 < r * r] = 0.0
     return np.round(out * 1000.0) / 1000.0
