@@ -54,6 +54,12 @@ def main():
     print(f"z-buffer (numba): skin {1e3 * times['skin'] / n:.2f} ms, raster {1e3 * times['raster'] / n:.2f} ms, "
           f"kinect_v2 noise {1e3 * times['noise'] / n:.2f} ms, png {1e3 * times['png'] / n:.2f} ms per frame "
           f"-> {n / total:.1f} frames/s on one core")
+    verts, depth, mask = last
+    render_depth(verts, dog.faces, cam, R, t, structured_light=True)     # compile
+    s = time.perf_counter()
+    for _ in range(5):
+        render_depth(verts, dog.faces, cam, R, t, structured_light=True)
+    print(f"structured-light sensor (dot pattern, block matching, shadows): {1e3 * (time.perf_counter() - s) / 5:.0f} ms per frame")
     try:
         import trimesh
         from trimesh.ray.ray_pyembree import RayMeshIntersector

@@ -220,8 +220,9 @@ def motion_view(bvh, dog_spec, out, max_frames):
 @click.option("--camera", default=None, help="kinect_v2 (default), azure_kinect, realsense_d435, or a JSON file.")
 @click.option("--cam-pose", default="90,15,3", show_default=True,
               help="AZ,EL,DIST: degrees from the dog's initial heading (90 = its left), degrees up, metres.")
-@click.option("--noise", type=click.Choice(["none", "kinect_v2"]), default="none", show_default=True,
-              help="Sensor noise model: none (clean) or kinect_v2 (axial, lateral, flying pixels, dropouts).")
+@click.option("--noise", type=click.Choice(["none", "kinect_v2", "structured_light"]), default="none", show_default=True,
+              help="Sensor model: none (clean), kinect_v2 (axial, lateral, flying pixels, dropouts) or "
+                   "structured_light (dot pattern, block matching, projector shadows; slow).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Noise seed.")
 @click.option("--frames", default=None, help="START:STOP:STEP over the BVH frames (default: all).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True)

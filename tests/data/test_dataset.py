@@ -86,3 +86,19 @@ def test_bad_configs(tmp_path):
         (tmp_path / "c.json").write_text(bad)
         with pytest.raises(InputError, match=needle):
             DatasetConfig.from_file(tmp_path / "c.json")
+
+
+def test_capture_clips_are_retargeted_into_the_dataset(tmp_path, dogs):
+    from rgbddog.motion.mocap import MAPPED_OURS, MAPPED_SOURCE
+    dog = dogs["beagle"]
+    frames = np.repeat(dog.neutral_joints[None], 20, axis=0) + np.linspace(0, 0.3, 20)[:, None, None] * [0, 0, 1]
+    cap = np.zeros((20, 27, 3))
+    cap[:, MAPPED_SOURCE] = frames[:, MAPPED_OURS]
+    cap[:, 1] = frames[:, 0]
+    clip = tmp_path / "dog_test00_joint_pos.txt"
+    clip.write_text("\n".join(",".join(f"{v:.5f}" for v in row) for row in cap.reshape(20, -1)))
+    cfg = DatasetConfig(**{**SMALL, "actions": (), "captures": (str(clip),), "mirror": False,
+                           "test_actions": ("dog_test00",)}).validate()
+    generate_dataset(cfg, tmp_path / "ds", [0])
+    s = load_sample(tmp_path / "ds", 0)
+    assert s["split"] == "test" and s["action"].startswith("capture:")

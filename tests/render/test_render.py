@@ -149,3 +149,28 @@ def test_kinect_noise_edges_range_and_dropouts(dogs):
     between = (noisy > 0) & (clean > 0) & ~mask & (np.abs(noisy - clean) > 0.05) & (clean < 4.0)
     assert between.sum() > 5
     assert (noisy[mask] > 0).mean() > 0.8                        # the dog is mostly still there
+
+
+def test_structured_light_plane_and_projector_shadow():
+    from rgbddog.render.structured_light import BASELINE, SUBPIXEL, structured_light_depth
+    cam = Intrinsics(160, 120, 115.0, 115.0, 80.0, 60.0)
+    wall = np.array([[-5, -5, 2.5], [5, -5, 2.5], [5, 5, 2.5], [-5, 5, 2.5]], float)
+    box = np.array([[-0.15, -0.15, 1.5], [0.15, -0.15, 1.5], [0.15, 0.15, 1.5], [-0.15, 0.15, 1.5]], float)
+    quads = np.array([[0, 1, 2], [0, 2, 3]])
+    # a bare wall: right depth, quantised in 1/8-pixel disparity steps
+    d = structured_light_depth(wall, quads, np.array([1, 1]), cam)
+    ok = d > 0
+    assert ok.mean() > 0.7 and np.median(np.abs(d[ok] - 2.5)) < 0.01
+    disp = cam.fx * BASELINE / d[ok]
+    steps = (disp - cam.fx * BASELINE / 2.5) * SUBPIXEL
+    assert np.abs(steps - np.round(steps)).max() < 0.05
+    # a plate in front of the wall: the projector (to the camera's right) shadows the wall on the plate's
+    # left, about fx * baseline * (1/1.5 - 1/2.5) = 2.3 pixels wide
+    verts = np.concatenate([wall, box])
+    faces = np.concatenate([quads, quads + 4])
+    d = structured_light_depth(verts, faces, np.array([1, 1, 2, 2]), cam)
+    row = d[60]
+    plate = np.nonzero(np.abs(row - 1.5) < 0.05)[0]
+    left, right = plate.min(), plate.max()
+    assert (row[left - 2:left] == 0).all()                 # shadow beside the plate
+    assert (row[left - 9:left - 5] > 2.3).all() and (row[right + 6:right + 10] > 2.3).all()   # lit wall beyond

@@ -8,6 +8,9 @@ only when all joints project inside the image (the paper's rule). A shard is
 written to a temporary name and renamed when complete, so a killed run
 leaves only finished, verified shards, and rerunning skips them.
 
+`test_actions` names generated actions or capture clips (file stem without
+"_joint_pos.txt"); a shard is in the test split when its dog or its motion is.
+
 Per sample a shard stores: the masked depth crop (uint16 mm, size x size),
 the dog mask crop, the crop transform (a, bx, by), J3D256, joints in camera
 space (m), their full-image pixels, the camera (intrinsics and pose), and the
@@ -43,6 +46,7 @@ class DatasetConfig:
     dogs: tuple[str, ...] = ("labrador", "beagle")
     random_dogs: int = 0                     # plus random dogs, seeds 0..N-1
     actions: tuple[str, ...] = ("walk", "trot")
+    captures: tuple[str, ...] = ()           # 27-joint capture files, retargeted to every dog
     seconds: float = 2.0
     frame_step: int = 6                      # every k-th frame of each motion (60 fps -> 10 fps)
     cameras: int = 8                         # rig size (the paper: up to 30)
@@ -51,6 +55,7 @@ class DatasetConfig:
     sensor: str = "kinect_v2"
     noise: str = "kinect_v2"
     mirror: bool = True
+    handler: bool = True                     # a handler's legs stand near the dog (a distractor)
     crop_size: int = 256
     test_dogs: tuple[str, ...] = ()
     test_actions: tuple[str, ...] = ()
@@ -69,7 +74,7 @@ class DatasetConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise InputError(f"dataset config: unknown key(s) {unknown}; valid: {sorted(known)}")
-        for k in ("dogs", "actions", "test_dogs", "test_actions", "camera_distance", "camera_elevation"):
+        for k in ("dogs", "actions", "captures", "test_dogs", "test_actions", "camera_distance", "camera_elevation"):
             if k in d:
                 d[k] = tuple(d[k])
         cfg = DatasetConfig(**d)
@@ -81,18 +86,22 @@ class DatasetConfig:
                 raise InputError(f"dataset config: unknown action '{a}'; choose from {', '.join(ACTIONS)}")
         if self.sensor not in SENSORS:
             raise InputError(f"dataset config: unknown sensor '{self.sensor}'; choose from {', '.join(SENSORS)}")
-        if self.noise not in ("none", "kinect_v2"):
-            raise InputError("dataset config: noise must be 'none' or 'kinect_v2'")
+        if self.noise not in ("none", "kinect_v2", "structured_light"):
+            raise InputError("dataset config: noise must be 'none', 'kinect_v2' or 'structured_light'")
         if not 1 <= self.cameras <= 64 or self.frame_step < 1 or self.crop_size < 32:
             raise InputError("dataset config: need 1..64 cameras, frame_step >= 1, crop_size >= 32")
         for name in self.dogs:
             load_params(name)
+        for path in self.captures:
+            if not Path(path).is_file():
+                raise InputError(f"dataset config: capture file '{path}' not found")
         return self
 
     def units(self) -> list[tuple[str, str, bool]]:
         """Every (dog, action, mirrored) shard, in a fixed order."""
         dogs = list(self.dogs) + [f"random:{i}" for i in range(self.random_dogs)]
-        return [(d, a, m) for d in dogs for a in self.actions for m in ((False, True) if self.mirror else (False,))]
+        motions = list(self.actions) + [f"capture:{c}" for c in self.captures]
+        return [(d, a, m) for d in dogs for a in motions for m in ((False, True) if self.mirror else (False,))]
 
 
 def rig(cfg: DatasetConfig, target: np.ndarray, heading: float, unit_seed: int):
@@ -108,6 +117,15 @@ def rig(cfg: DatasetConfig, target: np.ndarray, heading: float, unit_seed: int):
     return poses
 
 
+def handler_legs(root_path: np.ndarray, rng: np.random.Generator) -> tuple:
+    """Two leg-like boxes (0.12 x 0.85 x 0.14 m, 0.22 m apart) beside a random point of the path."""
+    from ..motion.generate import Box
+    p = root_path[rng.integers(len(root_path))]
+    side = rng.choice([-1.0, 1.0]) * rng.uniform(0.45, 0.9)
+    x, z = p[0] + side, p[2] + rng.uniform(-0.3, 0.3)
+    return tuple(Box((x + dx, 0.425, z), (0.12, 0.85, 0.14)) for dx in (-0.11, 0.11))
+
+
 def _dog_params(name: str):
     if name.startswith("random:"):
         return random_params(int(name.split(":")[1]))
@@ -121,10 +139,20 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     dog_name, action, mirrored = cfg.units()[index]
     final = Path(out_dir) / f"shard_{index:05d}.h5"
     dog = make_dog(_dog_params(dog_name))
-    motion, props = generate(dog, ActionSpec(action, cfg.seconds, seed=cfg.seed + index))
+    if action.startswith("capture:"):
+        from ..motion.mocap import load_joint_positions
+        from ..motion.retarget import retarget_capture
+        motion, _, _ = retarget_capture(load_joint_positions(action[len("capture:"):]), dog)
+        props = ()
+        clip = Path(action[len("capture:"):]).name.replace("_joint_pos.txt", "")
+    else:
+        motion, props = generate(dog, ActionSpec(action, cfg.seconds, seed=cfg.seed + index))
+        clip = action
     if mirrored:
         motion = mirror_motion(motion)
         props = tuple(type(b)((-b.centre[0], b.centre[1], b.centre[2]), b.size) for b in props)
+    if cfg.handler:
+        props = props + handler_legs(motion.root_pos, np.random.default_rng([cfg.seed, index, 3]))
     cam: Intrinsics = SENSORS[cfg.sensor]
     frames = np.arange(0, motion.num_frames, cfg.frame_step)
     joints, T = forward_kinematics(motion.offsets, motion.quats[frames], motion.root_pos[frames],
@@ -142,7 +170,8 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
             if not ((uv[:, 0] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= cam.height - 1)
                     & (jc[:, 2] > 0.3)).all():
                 continue
-            depth, mask = render_depth(verts, dog.faces, cam, R, t, props)
+            depth, mask = render_depth(verts, dog.faces, cam, R, t, props,
+                                       structured_light=cfg.noise == "structured_light")
             if not mask.any():
                 continue
             if cfg.noise == "kinect_v2":
@@ -160,7 +189,7 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
             buf["t"].append(t)
             buf["frame"].append(int(f))
             buf["camera"].append(c)
-    split = "test" if (dog_name in cfg.test_dogs or action in cfg.test_actions) else "train"
+    split = "test" if (dog_name in cfg.test_dogs or clip in cfg.test_actions) else "train"
     tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
     final.parent.mkdir(parents=True, exist_ok=True)
     n = len(buf["frame"])

@@ -84,25 +84,27 @@ def crop_image(depth: np.ndarray, mask: np.ndarray, tf: CropTransform) -> np.nda
     return out.reshape(tf.size, tf.size)
 
 
-def normalise_joints(uv_full: np.ndarray, z_m: np.ndarray, tf: CropTransform) -> np.ndarray:
+def normalise_joints(uv_full: np.ndarray, z_m: np.ndarray, tf: CropTransform, root_range_mm: float = ROOT_RANGE_MM,
+                     offset_range_mm: float = OFFSET_RANGE_MM) -> np.ndarray:
     """Algorithm 2: (J, 2) full-image pixels and (J,) camera depths (m) -> J3D256 (J, 3), all in [0, size-1]."""
     xy = tf.forward(uv_full)
     z_mm = np.asarray(z_m, dtype=np.float64) * 1000.0
     top = tf.size - 1
     z = np.empty(len(z_mm))
-    z[0] = min(z_mm[0], ROOT_RANGE_MM) / ROOT_RANGE_MM * top
-    z[1:] = np.clip((z_mm[1:] - z_mm[0]) / OFFSET_RANGE_MM, -1.0, 1.0) * (top / 2) + top / 2
+    z[0] = min(z_mm[0], root_range_mm) / root_range_mm * top
+    z[1:] = np.clip((z_mm[1:] - z_mm[0]) / offset_range_mm, -1.0, 1.0) * (top / 2) + top / 2
     return np.concatenate([xy, z[:, None]], 1)
 
 
-def denormalise_joints(j256: np.ndarray, tf: CropTransform, fx: float, fy: float, cx: float, cy: float):
+def denormalise_joints(j256: np.ndarray, tf: CropTransform, fx: float, fy: float, cx: float, cy: float,
+                       root_range_mm: float = ROOT_RANGE_MM, offset_range_mm: float = OFFSET_RANGE_MM):
     """Inverse of `normalise_joints` and the projection: J3D256 (J, 3) -> (joints_cam (J, 3) m, uv_full (J, 2))."""
     top = tf.size - 1
     uv = tf.inverse(j256[:, :2])
-    z_root = j256[0, 2] / top * ROOT_RANGE_MM
+    z_root = j256[0, 2] / top * root_range_mm
     z = np.empty(len(j256))
     z[0] = z_root
-    z[1:] = (j256[1:, 2] - top / 2) / (top / 2) * OFFSET_RANGE_MM + z_root
+    z[1:] = (j256[1:, 2] - top / 2) / (top / 2) * offset_range_mm + z_root
     z = z / 1000.0
     cam = np.stack([(uv[:, 0] - cx) / fx * z, (uv[:, 1] - cy) / fy * z, z], -1)
     return cam, uv

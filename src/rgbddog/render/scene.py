@@ -33,8 +33,10 @@ def floor_mesh(centre_xz, half_size: float = 6.0, cells: int = 8) -> tuple[np.nd
 
 
 def render_depth(dog_vertices: np.ndarray, dog_faces: np.ndarray, cam: Intrinsics, R: np.ndarray, t: np.ndarray,
-                 props=(), floor: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """World-frame dog mesh -> (depth (H, W) metres, 0 = no reading; dog mask (H, W) bool)."""
+                 props=(), floor: bool = True, structured_light: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame dog mesh -> (depth (H, W) metres, 0 = no reading; dog mask (H, W) bool).
+    structured_light: the depth as a structured-light sensor measures it (render.structured_light);
+    the mask stays the exact silhouette."""
     parts = [(dog_vertices, dog_faces, DOG)]
     if floor:
         parts.append((*floor_mesh(dog_vertices[:, [0, 2]].mean(0)), FLOOR))
@@ -48,5 +50,9 @@ def render_depth(dog_vertices: np.ndarray, dog_faces: np.ndarray, cam: Intrinsic
         offset += len(v)
     world = np.concatenate(verts)
     cam_pts = world @ R.T + t
-    depth, label = rasterize(cam_pts, np.concatenate(faces), np.concatenate(labels), cam)
+    faces, labels = np.concatenate(faces), np.concatenate(labels)
+    depth, label = rasterize(cam_pts, faces, labels, cam)
+    if structured_light:
+        from .structured_light import structured_light_depth
+        depth = structured_light_depth(cam_pts, faces, labels, cam)
     return depth, label == DOG

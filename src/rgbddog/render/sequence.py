@@ -67,13 +67,14 @@ def gt_header() -> list[str]:
     return cols
 
 
-NOISE_MODELS = ("none", "kinect_v2")
+NOISE_MODELS = ("none", "kinect_v2", "structured_light")
 
 
 def render_sequence(dog: Dog, motion: Motion, cam: Intrinsics, R: np.ndarray, t: np.ndarray, frames: range,
                     out_dir: Path, props=(), progress=None, noise: str = "none", seed: int = 0) -> int:
     """Render the frames; returns how many had every joint inside the image.
-    noise: "none" (clean) or "kinect_v2" (render.noise), seeded per frame by (seed, frame)."""
+    noise: "none" (clean), "kinect_v2" (render.noise, seeded per frame by (seed, frame))
+    or "structured_light" (render.structured_light)."""
     if noise not in NOISE_MODELS:
         raise InputError(f"noise model '{noise}' is not one of {', '.join(NOISE_MODELS)}")
     out_dir = Path(out_dir)
@@ -91,7 +92,7 @@ def render_sequence(dog: Dog, motion: Motion, cam: Intrinsics, R: np.ndarray, t:
     rows = []
     for k, f in enumerate(idx):
         verts = linear_blend_skinning(dog.vertices_common, dog.weights, transforms[k:k + 1], dog.rest_joints)[0]
-        depth, mask = render_depth(verts, dog.faces, cam, R, t, props)
+        depth, mask = render_depth(verts, dog.faces, cam, R, t, props, structured_light=noise == "structured_light")
         if noise == "kinect_v2":
             depth = apply_kinect_v2(depth, cam.fx, cam.fy, cam.cx, cam.cy, np.random.default_rng([seed, int(f)]))
         name = f"{f:06d}.png"
