@@ -1,0 +1,106 @@
+"""Stacked hourglass network (Newell et al. 2016) for the paper's 129 heatmaps.
+
+Written in the manner of nanoGPT's model.py: one config dataclass, short
+explicit modules. The paper's configuration is `HourglassConfig()` (2 stacks,
+256 features, 256x256 depth input, 129 maps of 64x64, a loss on every stack);
+`HourglassConfig.cpu_small()` is a lighter one for this project's CPU runs.
+
+Input: (B, 1, S, S) normalised depth crops. Output: a list, one entry per
+stack, of (B, 3 * 43, S/4, S/4) heatmaps ordered joint-major (xy, yz, xz per
+joint), as `data.targets.heatmaps`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ..body.skeleton import NUM_JOINTS
+
+
+@dataclass(frozen=True)
+class HourglassConfig:
+    stacks: int = 2
+    features: int = 256
+    depth: int = 4                 # down-samplings inside each hourglass
+    input_size: int = 256
+    out_maps: int = 3 * NUM_JOINTS
+
+    @staticmethod
+    def cpu_small() -> "HourglassConfig":
+        """A lighter model for CPU training: 128x128 input, 32x32 maps, 64 features."""
+        return HourglassConfig(stacks=2, features=64, depth=3, input_size=128)
+
+    @property
+    def heatmap_size(self) -> int:
+        return self.input_size // 4
+
+
+class Residual(nn.Module):
+    """Bottleneck residual block (BN-ReLU-conv, pre-activation), with a 1x1 skip when widths differ."""
+
+    def __init__(self, c_in: int, c_out: int):
+        super().__init__()
+        mid = c_out // 2
+        self.bn1, self.conv1 = nn.BatchNorm2d(c_in), nn.Conv2d(c_in, mid, 1)
+        self.bn2, self.conv2 = nn.BatchNorm2d(mid), nn.Conv2d(mid, mid, 3, padding=1)
+        self.bn3, self.conv3 = nn.BatchNorm2d(mid), nn.Conv2d(mid, c_out, 1)
+        self.skip = nn.Identity() if c_in == c_out else nn.Conv2d(c_in, c_out, 1)
+
+    def forward(self, x):
+        y = self.conv1(F.relu(self.bn1(x)))
+        y = self.conv2(F.relu(self.bn2(y)))
+        y = self.conv3(F.relu(self.bn3(y)))
+        return y + self.skip(x)
+
+
+class Hourglass(nn.Module):
+    """One hourglass: recursive down (max-pool) and up (nearest) paths with skip branches."""
+
+    def __init__(self, depth: int, c: int):
+        super().__init__()
+        self.skip = Residual(c, c)
+        self.down = Residual(c, c)
+        self.inner = Hourglass(depth - 1, c) if depth > 1 else Residual(c, c)
+        self.up = Residual(c, c)
+
+    def forward(self, x):
+        skip = self.skip(x)
+        y = self.down(F.max_pool2d(x, 2))
+        y = self.up(self.inner(y))
+        return skip + F.interpolate(y, scale_factor=2, mode="nearest")
+
+
+class StackedHourglass(nn.Module):
+    def __init__(self, cfg: HourglassConfig):
+        super().__init__()
+        self.cfg = cfg
+        c = cfg.features
+        # stem: 1 channel at S -> c channels at S/4
+        self.stem = nn.Sequential(nn.Conv2d(1, c // 4, 7, stride=2, padding=3), nn.BatchNorm2d(c // 4), nn.ReLU(),
+                                  Residual(c // 4, c // 2), nn.MaxPool2d(2), Residual(c // 2, c // 2), Residual(c // 2, c))
+        self.hourglasses = nn.ModuleList([Hourglass(cfg.depth, c) for _ in range(cfg.stacks)])
+        self.features = nn.ModuleList([nn.Sequential(Residual(c, c), nn.Conv2d(c, c, 1), nn.BatchNorm2d(c), nn.ReLU())
+                                       for _ in range(cfg.stacks)])
+        self.heads = nn.ModuleList([nn.Conv2d(c, cfg.out_maps, 1) for _ in range(cfg.stacks)])
+        # intermediate supervision: maps and features fed back into the next stack
+        self.merge_maps = nn.ModuleList([nn.Conv2d(cfg.out_maps, c, 1) for _ in range(cfg.stacks - 1)])
+        self.merge_feats = nn.ModuleList([nn.Conv2d(c, c, 1) for _ in range(cfg.stacks - 1)])
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        x = self.stem(x)
+        outputs = []
+        for k in range(self.cfg.stacks):
+            f = self.features[k](self.hourglasses[k](x))
+            maps = self.heads[k](f)
+            outputs.append(maps)
+            if k < self.cfg.stacks - 1:
+                x = x + self.merge_feats[k](f) + self.merge_maps[k](maps)
+        return outputs
+
+
+def stacked_mse(outputs: list[torch.Tensor], target: torch.Tensor) -> torch.Tensor:
+    """The paper's loss: MSE between the target maps and every stack's maps, summed over stacks."""
+    return sum(F.mse_loss(o, target) for o in outputs)

@@ -1,0 +1,25 @@
+import torch
+
+from rgbddog.net.model import HourglassConfig, StackedHourglass, stacked_mse
+
+
+def test_paper_configuration_shapes():
+    cfg = HourglassConfig()
+    net = StackedHourglass(cfg).eval()
+    with torch.no_grad():
+        out = net(torch.zeros(1, 1, 256, 256))
+    assert len(out) == 2 and out[-1].shape == (1, 129, 64, 64)
+    n_params = sum(p.numel() for p in net.parameters())
+    assert 5e6 < n_params < 1e7          # a 2-stack, 256-feature hourglass is ~6.7M parameters
+
+
+def test_small_configuration_trains_one_step():
+    cfg = HourglassConfig.cpu_small()
+    net = StackedHourglass(cfg)
+    x = torch.randn(2, 1, cfg.input_size, cfg.input_size)
+    target = torch.rand(2, 129, cfg.heatmap_size, cfg.heatmap_size)
+    opt = torch.optim.RMSprop(net.parameters(), lr=2.5e-3)
+    loss0 = stacked_mse(net(x), target)
+    loss0.backward()
+    opt.step()
+    assert torch.isfinite(loss0) and net(x)[-1].shape == (2, 129, 32, 32)
