@@ -30,6 +30,7 @@ from ..body.dog import make_dog
 from ..body.kinematics import forward_kinematics, linear_blend_skinning
 from ..body.params import load_params, random_params
 from ..errors import InputError
+from ..io.files import atomic_write_text
 from ..motion.generate import ACTIONS, ActionSpec, generate
 from ..motion.poseset import mirror_motion
 from ..render.camera import SENSORS, Intrinsics, orbit_pose, project
@@ -157,8 +158,7 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     frames = np.arange(0, motion.num_frames, cfg.frame_step)
     joints, T = forward_kinematics(motion.offsets, motion.quats[frames], motion.root_pos[frames],
                                    motion.translations[frames])
-    heading = 0.0
-    poses = rig(cfg, motion.root_pos.mean(0), heading, index)
+    poses = rig(cfg, motion.root_pos.mean(0), 0.0, index)   # generated motions start facing +z
     rng = np.random.default_rng([cfg.seed, index, 11])
     S = cfg.crop_size
     buf = {k: [] for k in ("depth", "mask", "crop", "j256", "joints_cam", "uv", "R", "t", "frame", "camera")}
@@ -217,6 +217,11 @@ def shard_ok(path: Path) -> bool:
         return False
 
 
+def pending_shards(out_dir: Path, indices) -> list[int]:
+    """The shard indices that have no finished, verified file in out_dir yet."""
+    return [i for i in indices if not shard_ok(Path(out_dir) / f"shard_{i:05d}.h5")]
+
+
 def select_shards(total: int, shard_spec: str | None) -> list[int]:
     """'--shard i/N': this process's share of the shards (index % N == i); None: all."""
     if not shard_spec:
@@ -234,11 +239,10 @@ def generate_dataset(cfg: DatasetConfig, out_dir: Path, shards: list[int], worke
     """Build the shards that are not already finished (resumable). Returns counts."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "config.json").write_text(json.dumps(cfg.__dict__, indent=2, default=list) + "\n")
+    atomic_write_text(out_dir / "config.json", json.dumps(cfg.__dict__, indent=2, default=list) + "\n")
     for stale in out_dir.glob(".shard_*.tmp"):        # a killed run's half-written shard
         stale.unlink()
-    todo = [i for i in shards if not ((out_dir / f"shard_{i:05d}.h5").exists()
-                                      and shard_ok(out_dir / f"shard_{i:05d}.h5"))]
+    todo = pending_shards(out_dir, shards)
     done = len(shards) - len(todo)
     if workers <= 1:
         for k, i in enumerate(todo):

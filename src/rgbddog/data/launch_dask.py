@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .dataset import DatasetConfig, build_shard, shard_ok
+from .dataset import DatasetConfig, build_shard, pending_shards
 
 
 def run_on_dask(cfg: DatasetConfig, out_dir, client, progress=None) -> dict:
@@ -23,7 +23,7 @@ def run_on_dask(cfg: DatasetConfig, out_dir, client, progress=None) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     total = len(cfg.units())
-    todo = [i for i in range(total) if not shard_ok(out_dir / f"shard_{i:05d}.h5")]
+    todo = pending_shards(out_dir, range(total))
     futures = client.map(build_shard, [cfg] * len(todo), todo, [out_dir] * len(todo), pure=False)
     for k, fut in enumerate(as_completed(futures)):
         fut.result()
