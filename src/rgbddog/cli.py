@@ -308,7 +308,8 @@ def dataset_show(data_dir, index, out):
         if p >= 0:
             ax[0].plot(j[[p, c], 0], j[[p, c], 1], color="r", lw=0.8)
     ax[0].set_title(f"{s['dog']} {s['action']}{' (mirrored)' if s['mirrored'] else ''}, frame {s['frame']}")
-    ax[1].imshow(heatmaps(j).reshape(43, 3, 64, 64)[:, 0].max(0), cmap="magma")
+    size = s["depth"].shape[0]
+    ax[1].imshow(heatmaps(j, size, size // 4).reshape(43, 3, size // 4, size // 4)[:, 0].max(0), cmap="magma")
     ax[1].set_title("xy heatmaps (max over joints)")
     for a in ax:
         a.set_axis_off()
@@ -316,6 +317,104 @@ def dataset_show(data_dir, index, out):
     fig.savefig(buf, format="png", dpi=80)
     atomic_write(out, lambda f: f.write(buf.getvalue()))
     click.echo(f"wrote {out}")
+
+
+# ------------------------------------------------------------------ network
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "rgbddog_cpu_small.safetensors"
+
+
+@cli.command("train")
+@click.option("--data", "data_dir", type=click.Path(file_okay=False), required=True, help="Dataset (rgbddog dataset generate).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Run folder (rerun to resume).")
+@click.option("--model", "model_name", default="cpu_small", show_default=True, help="paper | cpu_small | cpu_medium")
+@click.option("--steps", type=int, default=12000, show_default=True)
+@click.option("--batch-size", type=int, default=16, show_default=True)
+@click.option("--lr", type=float, default=1e-3, show_default=True)
+@click.option("--minutes", type=float, default=0.0, help="Stop with a checkpoint after this long (0 = no limit).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--device", default="auto", show_default=True, help="auto (CUDA if present), cpu, cuda:0 ...")
+def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, seed, device):
+    """Train the stacked hourglass on a dataset; resumable (kill, rerun, it continues). Several GPUs:
+    torchrun --nproc_per_node N -m rgbddog.net.train --data ... --out ..."""
+    from .net.model import HourglassConfig
+    from .net.train import TrainConfig, train
+    HourglassConfig.named(model_name)
+    if steps < 1 or batch_size < 1 or lr <= 0:
+        raise InputError("--steps and --batch-size must be >= 1 and --lr > 0")
+    path = train(TrainConfig(data=data_dir, out=out_dir, model=model_name, steps=steps, batch_size=batch_size,
+                             lr=lr, minutes=minutes, seed=seed, device=device))
+    click.echo(f"wrote {path}")
+
+
+@cli.command("predict")
+@click.argument("input_path", type=click.Path())
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True)
+@click.option("--intrinsics", default=None, help="Camera JSON or sensor name (default: INPUT/intrinsics.json).")
+@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
+              help="Weights (.safetensors or a training ckpt.pt); default: the shipped CPU model.")
+@click.option("--decoder", type=click.Choice(["soft", "paper"]), default="soft", show_default=True,
+              help="soft: sub-pixel soft-argmax (measured better); paper: argmax + quarter-pixel offset.")
+@click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
+def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, overlays):
+    """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays.
+
+    INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json) or one
+    16-bit depth PNG with --intrinsics. Without masks the dog is found from the depth (floor removal)."""
+    from .io.files import atomic_write, atomic_write_text
+    from .io.frames import list_frames, read_depth_png
+    from .io.joints_csv import write_joints2d, write_joints3d
+    from .net.infer import predict_frames
+    from .net.model import load_model
+    from .viz.overlay import overlay_png
+    cam, files = list_frames(input_path, intrinsics)
+    model = load_model(model_path or DEFAULT_MODEL)
+    out = Path(out_dir)
+    bar, update = _progress_bar("frames")
+    with bar:
+        pred = predict_frames(model, cam, files, decoder, progress=update)
+    write_joints3d(out / "joints3d.csv", pred.frames, pred.joints_cam, pred.score)
+    write_joints2d(out / "joints2d.csv", pred.frames, pred.uv, pred.score, pred.mask_area)
+    if overlays:
+        by_frame = {f.frame: f for f in files}
+        for k, fr in enumerate(pred.frames):
+            png = overlay_png(read_depth_png(by_frame[fr].depth), pred.uv[k])
+            atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: fh.write(png))
+    if pred.skipped:
+        atomic_write_text(out / "skipped.csv", "frame,reason\n" + "".join(
+            f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in pred.skipped))
+        for fr, r in pred.skipped:
+            click.echo(f"skipped frame {fr}: {r}", err=True)
+    click.echo(f"wrote {out}/joints3d.csv, joints2d.csv{', overlays/' if overlays else ''} for {len(pred.frames)} "
+               f"frames{f' ({len(pred.skipped)} skipped, see skipped.csv)' if pred.skipped else ''}")
+
+
+@cli.command("evaluate")
+@click.option("--pred", "pred_dir", type=click.Path(file_okay=False), required=True, help="Folder written by predict.")
+@click.option("--gt", "gt_path", type=click.Path(dir_okay=False), required=True, help="gt.csv (rgbddog render).")
+@click.option("--name", default=None, help="Dog name for the table (default: the gt folder's name).")
+@click.option("--method", default="network", show_default=True)
+def evaluate_cmd(pred_dir, gt_path, name, method):
+    """Compare predictions with ground truth: the paper's table (MPJPE, PA-MPJPE, PCK) and metrics.json."""
+    import numpy as np
+    from .eval.metrics import format_table, metrics_2d, metrics_3d
+    from .io.files import atomic_write_text
+    from .io.joints_csv import read_gt, read_joints2d, read_joints3d
+    pred_dir = Path(pred_dir)
+    f3, j3, _ = read_joints3d(pred_dir / "joints3d.csv")
+    f2, uv, _, area = read_joints2d(pred_dir / "joints2d.csv")
+    fg, _, jg, uvg = read_gt(gt_path)
+    common = np.intersect1d(f3, fg)
+    if len(common) == 0:
+        raise InputError(f"no frame of {pred_dir}/joints3d.csv is in {gt_path}: are they the same sequence?")
+    i3, i2, ig = (np.searchsorted(f, common) for f in (f3, f2, fg))
+    table = metrics_3d(j3[i3], jg[ig]) | metrics_2d(uv[i2], uvg[ig], area[i2])
+    name = name or Path(gt_path).resolve().parent.name
+    click.echo(format_table([(name, method, table)]))
+    click.echo(f"{len(common)} frames; 3D metrics in head units (head bone = 2), PCK 2D at 0.05 sqrt(mask area)")
+    atomic_write_text(pred_dir / "metrics.json", json.dumps({"dog": name, "method": method, "frames": int(len(common)),
+                                                             "metrics": table}, indent=2) + "\n")
+    click.echo(f"wrote {pred_dir / 'metrics.json'}")
 
 
 def main(argv=None):

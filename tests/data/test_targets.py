@@ -2,8 +2,9 @@ import numpy as np
 import pytest
 
 from rgbddog.errors import InputError
-from rgbddog.data.targets import (crop_image, crop_transform, decode_argmax, denormalise_joints, heatmaps,
-                                  normalise_joints)
+from rgbddog.data.targets import (crop_image, crop_transform, denormalise_joints, depth_input, heatmaps,
+                                  normalise_joints, reference_depth)
+from rgbddog.net.decode import decode_paper, decode_soft
 from rgbddog.render.camera import KINECT_V2 as cam, orbit_pose, project
 from rgbddog.render.scene import render_depth
 from rgbddog.body.skeleton import SYMMETRIC_PAIRS
@@ -54,8 +55,38 @@ def test_heatmaps_and_round_trip(frame):
     # the left joint's map also shows the right joint, weaker
     r_right = np.clip(np.round((j256[right, :2] + 0.5) / 4 - 0.5).astype(int), 0, 63)
     assert 0.3 < xy_left[r_right[1], r_right[0]] < 0.6 or np.linalg.norm(j256[left, :2] - j256[right, :2]) < 8
-    dec, score = decode_argmax(maps)
-    back, uv_back = denormalise_joints(dec, tf, cam.fx, cam.fy, cam.cx, cam.cy)
-    err = np.linalg.norm(back - joints_cam, axis=1)
-    err2d = np.linalg.norm(uv_back - uv, axis=1)
-    assert err2d.mean() < 1.0 and err.mean() < 0.04, (err2d.mean(), err.mean())   # depth coding: ~31 mm per unit at the root
+    for decode, tol2d in ((decode_paper, 1.0), (decode_soft, 0.7)):
+        dec, score = decode(maps[None], 256)
+        back, uv_back = denormalise_joints(dec[0], tf, cam.fx, cam.fy, cam.cx, cam.cy)
+        err = np.linalg.norm(back - joints_cam, axis=1)
+        err2d = np.linalg.norm(uv_back - uv, axis=1)
+        assert err2d.mean() < tol2d and err.mean() < 0.04, (decode, err2d.mean(), err.mean())
+
+
+def test_pair_reassignment_takes_the_second_mode(frame):
+    # a network that put both front wrists on the left one: the weaker joint must move to its other mode
+    _, mask, joints_cam, uv = frame
+    tf = crop_transform(mask)
+    j256 = normalise_joints(uv, joints_cam[:, 2], tf)
+    maps = heatmaps(j256).reshape(43, 3, 64, 64)
+    left, right = SYMMETRIC_PAIRS[1]
+    assert np.linalg.norm(j256[left, :2] - j256[right, :2]) > 16
+    maps[right] = maps[left] * 0.9                      # same place, lower confidence, mirror mode included
+    dec, _ = decode_paper(maps.reshape(1, 129, 64, 64), 256)
+    assert np.linalg.norm(dec[0, left, :2] - j256[left, :2]) < 3
+    assert np.linalg.norm(dec[0, right, :2] - j256[right, :2]) < 3
+
+
+def test_relative_coding_round_trip(frame):
+    depth, mask, joints_cam, uv = frame
+    tf = crop_transform(mask, 128)
+    crop_d, crop_m = crop_image(depth, mask, tf), crop_image(mask.astype(float), mask, tf) > 0
+    ref = reference_depth(crop_d, crop_m)
+    j = normalise_joints(uv, joints_cam[:, 2], tf, offset_range_mm=1000, ref_depth_m=ref)
+    back, _ = denormalise_joints(j, tf, cam.fx, cam.fy, cam.cx, cam.cy, offset_range_mm=1000, ref_depth_m=ref)
+    assert np.abs(back - joints_cam).max() < 1e-9
+    x = depth_input(crop_d[None], crop_m[None], "relative", 1000)
+    assert x.shape == (1, 2, 128, 128) and x.dtype == np.float32
+    assert np.allclose(x[0, 1], crop_m & (crop_d > 0)) and np.abs(np.median(x[0, 0][crop_m])) < 1e-3
+    with pytest.raises(InputError, match="no valid depth"):
+        reference_depth(crop_d * 0, crop_m)

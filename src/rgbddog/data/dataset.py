@@ -45,9 +45,12 @@ FORMAT = "rgbddog-shard-v1"
 class DatasetConfig:
     """See docs/rendering.md for an example file."""
     dogs: tuple[str, ...] = ("labrador", "beagle")
-    random_dogs: int = 0                     # plus random dogs, seeds 0..N-1
+    random_dogs: int = 0                     # plus random dogs, seeds start..start+N-1
+    random_dog_start: int = 0                # first random-dog seed (test sets use seeds training never saw)
     actions: tuple[str, ...] = ("walk", "trot")
     captures: tuple[str, ...] = ()           # 27-joint capture files, retargeted to every dog
+    capture_seconds: float = 0.0             # > 0: a seeded window of this length per shard, not the whole clip
+    motions_per_dog: int = 0                 # > 0: each dog gets this many of the motions (balanced), not all
     seconds: float = 2.0
     frame_step: int = 6                      # every k-th frame of each motion (60 fps -> 10 fps)
     cameras: int = 8                         # rig size (the paper: up to 30)
@@ -100,9 +103,15 @@ class DatasetConfig:
 
     def units(self) -> list[tuple[str, str, bool]]:
         """Every (dog, action, mirrored) shard, in a fixed order."""
-        dogs = list(self.dogs) + [f"random:{i}" for i in range(self.random_dogs)]
+        dogs = list(self.dogs) + [f"random:{i}" for i in range(self.random_dog_start,
+                                                                  self.random_dog_start + self.random_dogs)]
         motions = list(self.actions) + [f"capture:{c}" for c in self.captures]
-        return [(d, a, m) for d in dogs for a in motions for m in ((False, True) if self.mirror else (False,))]
+        mirrors = (False, True) if self.mirror else (False,)
+        if not 0 < self.motions_per_dog < len(motions):
+            return [(d, a, m) for d in dogs for a in motions for m in mirrors]
+        # dog i takes the next k motions of a fixed round-robin, so every motion is used about equally often
+        k, n = self.motions_per_dog, len(motions)
+        return [(d, motions[(i * k + j) % n], m) for i, d in enumerate(dogs) for j in range(k) for m in mirrors]
 
 
 def rig(cfg: DatasetConfig, target: np.ndarray, heading: float, unit_seed: int):
@@ -143,7 +152,12 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     if action.startswith("capture:"):
         from ..motion.mocap import load_joint_positions
         from ..motion.retarget import retarget_capture
-        motion, _, _ = retarget_capture(load_joint_positions(action[len("capture:"):]), dog)
+        positions = load_joint_positions(action[len("capture:"):])
+        if cfg.capture_seconds > 0:       # a window: cheaper to retarget, and different per dog
+            n = int(cfg.capture_seconds * 60)
+            start = np.random.default_rng([cfg.seed, index, 5]).integers(max(1, len(positions) - n + 1))
+            positions = positions[start:start + n]
+        motion, _, _ = retarget_capture(positions, dog)
         props = ()
         clip = Path(action[len("capture:"):]).name.replace("_joint_pos.txt", "")
     else:
@@ -271,3 +285,29 @@ def load_sample(out_dir: Path, index: int) -> dict:
             index -= n
     raise InputError(f"sample index out of range: the dataset in '{out_dir}' has fewer samples")
 
+
+
+def load_split(out_dir: Path, split: str | None = None, every: int = 1, offset: int = 0) -> dict[str, np.ndarray]:
+    """Every finished shard of a dataset (optionally one split, every k-th shard) as arrays in memory:
+    depth (N, S, S) uint16 mm, mask (N, S, S) bool, crop (N, 3), joints_cam (N, 43, 3) m, uv (N, 43, 2),
+    intrinsics (N, 4) fx fy cx cy, frame (N,), shard (N,) numbers, dog (N,) and motion (N,) names."""
+    import h5py
+    paths = [p for p in sorted(Path(out_dir).glob("shard_*.h5")) if shard_ok(p)][offset::every]
+    parts = {k: [] for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame", "intrinsics", "shard", "dog",
+                             "motion")}
+    for path in paths:
+        with h5py.File(path, "r") as h:
+            n = int(h.attrs["samples"])
+            if n == 0 or (split and h.attrs["split"] != split):
+                continue
+            for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame"):
+                parts[k].append(h[k][:])
+            cam = json.loads(h.attrs["intrinsics"])
+            parts["intrinsics"].append(np.tile([cam["fx"], cam["fy"], cam["cx"], cam["cy"]], (n, 1)))
+            parts["shard"].append(np.full(n, int(path.stem.split("_")[1])))
+            parts["dog"].append(np.full(n, h.attrs["dog"]))
+            parts["motion"].append(np.full(n, Path(str(h.attrs["action"])).name.replace("_joint_pos.txt", "")))
+    if not parts["depth"]:
+        raise InputError(f"no finished shards{f' in split {split!r}' if split else ''} in '{out_dir}': "
+                         "run 'rgbddog dataset generate' first")
+    return {k: np.concatenate(v) for k, v in parts.items()}

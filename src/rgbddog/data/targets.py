@@ -9,10 +9,9 @@
 - `heatmaps`: three Gaussian maps per joint (planes xy, yz, xz of the
   coordinates scaled to the heatmap size), sigma = 1 px; a left/right
   symmetric joint's maps also hold a weaker mode at its mirror joint.
-- `decode_argmax`: the paper's reading of the maps (the plane with the
-  highest peak gives two coordinates, the next one the third; quarter-pixel
-  offset towards the higher neighbour), then every inverse transform back to
-  camera space.
+- `denormalise_joints`: every inverse transform back to full-image pixels and
+  camera space (the decoders that read the maps are in `net/decode.py`).
+- `depth_input`: the network's input channels from a depth crop.
 
 Conventions: pixel coordinates are continuous with (0, 0) the centre of the
 top-left pixel; map "ab" has coordinate a along columns and b along rows.
@@ -85,81 +84,86 @@ def crop_image(depth: np.ndarray, mask: np.ndarray, tf: CropTransform) -> np.nda
 
 
 def normalise_joints(uv_full: np.ndarray, z_m: np.ndarray, tf: CropTransform, root_range_mm: float = ROOT_RANGE_MM,
-                     offset_range_mm: float = OFFSET_RANGE_MM) -> np.ndarray:
-    """Algorithm 2: (J, 2) full-image pixels and (J,) camera depths (m) -> J3D256 (J, 3), all in [0, size-1]."""
+                     offset_range_mm: float = OFFSET_RANGE_MM, ref_depth_m: float | None = None) -> np.ndarray:
+    """Algorithm 2: (J, 2) full-image pixels and (J,) camera depths (m) -> J3D256 (J, 3), all in [0, size-1].
+
+    With `ref_depth_m` (our "relative" coding) every joint, the root included, is coded as its offset
+    from that reference depth (the median depth of the dog's pixels), clipped to +-offset_range_mm:
+    the root then has the offsets' resolution instead of 1/255 of 8 m."""
     xy = tf.forward(uv_full)
     z_mm = np.asarray(z_m, dtype=np.float64) * 1000.0
     top = tf.size - 1
     z = np.empty(len(z_mm))
-    z[0] = min(z_mm[0], root_range_mm) / root_range_mm * top
-    z[1:] = np.clip((z_mm[1:] - z_mm[0]) / offset_range_mm, -1.0, 1.0) * (top / 2) + top / 2
+    if ref_depth_m is None:
+        z[0] = min(z_mm[0], root_range_mm) / root_range_mm * top
+        z[1:] = np.clip((z_mm[1:] - z_mm[0]) / offset_range_mm, -1.0, 1.0) * (top / 2) + top / 2
+    else:
+        z[:] = np.clip((z_mm - ref_depth_m * 1000.0) / offset_range_mm, -1.0, 1.0) * (top / 2) + top / 2
     return np.concatenate([xy, z[:, None]], 1)
 
 
 def denormalise_joints(j256: np.ndarray, tf: CropTransform, fx: float, fy: float, cx: float, cy: float,
-                       root_range_mm: float = ROOT_RANGE_MM, offset_range_mm: float = OFFSET_RANGE_MM):
+                       root_range_mm: float = ROOT_RANGE_MM, offset_range_mm: float = OFFSET_RANGE_MM,
+                       ref_depth_m: float | None = None):
     """Inverse of `normalise_joints` and the projection: J3D256 (J, 3) -> (joints_cam (J, 3) m, uv_full (J, 2))."""
     top = tf.size - 1
     uv = tf.inverse(j256[:, :2])
-    z_root = j256[0, 2] / top * root_range_mm
-    z = np.empty(len(j256))
-    z[0] = z_root
-    z[1:] = (j256[1:, 2] - top / 2) / (top / 2) * offset_range_mm + z_root
+    if ref_depth_m is None:
+        z_root = j256[0, 2] / top * root_range_mm
+        z = np.empty(len(j256))
+        z[0] = z_root
+        z[1:] = (j256[1:, 2] - top / 2) / (top / 2) * offset_range_mm + z_root
+    else:
+        z = (j256[:, 2] - top / 2) / (top / 2) * offset_range_mm + ref_depth_m * 1000.0
     z = z / 1000.0
     cam = np.stack([(uv[:, 0] - cx) / fx * z, (uv[:, 1] - cy) / fy * z, z], -1)
     return cam, uv
 
 
+def reference_depth(depth_crop_m: np.ndarray, mask_crop: np.ndarray) -> float:
+    """Median depth (m) of the dog's valid pixels in a crop: the reference of the relative coding."""
+    vals = depth_crop_m[mask_crop & (depth_crop_m > 0)]
+    if len(vals) == 0:
+        raise InputError("the dog mask holds no valid depth pixels (all zero): check the depth image and the mask")
+    return float(np.median(vals))
+
+
+def depth_input(depth_crop_m: np.ndarray, mask_crop: np.ndarray, coding: str = "relative",
+                offset_range_mm: float = OFFSET_RANGE_MM) -> np.ndarray:
+    """(..., S, S) crop depth (m) and mask -> (..., C, S, S) float32 network input.
+
+    "paper": one channel, depth / 8 m (0 where there is no dog or no reading).
+    "relative": channel 0 = (depth - reference) / offset range, clipped to +-1, channel 1 = dog mask with a
+    valid reading; the reference is `reference_depth` (per crop, over the last two axes)."""
+    d = np.asarray(depth_crop_m, dtype=np.float32)
+    valid = np.asarray(mask_crop, bool) & (d > 0)
+    if coding == "paper":
+        return (np.where(valid, d, 0.0) / (ROOT_RANGE_MM / 1000.0))[..., None, :, :].astype(np.float32)
+    if coding != "relative":
+        raise ValueError(f"unknown depth coding '{coding}'")
+    flat_d, flat_v = d.reshape(-1, d.shape[-2] * d.shape[-1]), valid.reshape(-1, d.shape[-2] * d.shape[-1])
+    ref = np.array([np.median(x[v]) if v.any() else 0.0 for x, v in zip(flat_d, flat_v)], np.float32)
+    ref = ref.reshape(d.shape[:-2] + (1, 1))
+    rel = np.clip((d - ref) / (offset_range_mm / 1000.0), -1.0, 1.0)
+    return np.stack([np.where(valid, rel, 0.0), valid.astype(np.float32)], -3).astype(np.float32)
+
+
 def heatmaps(j256: np.ndarray, input_size: int = 256, heatmap_size: int = 64, sigma: float = 1.0,
              mirror_peak: float = 0.5, quantise: bool = False) -> np.ndarray:
-    """(J, 3) J3D256 -> (3 J, hm, hm) maps, ordered joint-major: [j0_xy, j0_yz, j0_xz, j1_xy, ...]."""
+    """(..., J, 3) J3D256 -> (..., 3 J, hm, hm) float32 maps, ordered joint-major: [j0_xy, j0_yz, j0_xz, j1_xy, ...]."""
+    j256 = np.asarray(j256, dtype=np.float32)
     scale = heatmap_size / input_size
-    p = (np.asarray(j256) + 0.5) * scale - 0.5        # pixel centres stay centres
+    p = (j256 + 0.5) * scale - 0.5        # pixel centres stay centres
     if quantise:
-        p = np.floor(np.asarray(j256) * scale)
-    g = np.arange(heatmap_size)
-    maps = np.zeros((NUM_JOINTS, 3, heatmap_size, heatmap_size))
-    for k, plane in enumerate(PLANES):
+        p = np.floor(j256 * scale)
+    g = np.arange(heatmap_size, dtype=np.float32)
+    prof = np.exp(-0.5 * ((g - p[..., None]) / sigma) ** 2)          # (..., J, 3, hm): one profile per axis
+    sym = MIRROR != np.arange(NUM_JOINTS)
+    planes = []
+    for plane in PLANES:
         a, b = _AXES[plane]
-        ga = np.exp(-0.5 * ((g[None, :] - p[:, a, None]) / sigma) ** 2)     # (J, hm) along columns
-        gb = np.exp(-0.5 * ((g[None, :] - p[:, b, None]) / sigma) ** 2)     # along rows
-        own = gb[:, :, None] * ga[:, None, :]
-        mirror = own[MIRROR] * mirror_peak
-        sym = (MIRROR != np.arange(NUM_JOINTS))[:, None, None]
-        maps[:, k] = np.where(sym, np.maximum(own, mirror), own)
-    return maps.reshape(3 * NUM_JOINTS, heatmap_size, heatmap_size)
-
-
-def _peak(hm: np.ndarray) -> tuple[float, float, float]:
-    """Argmax of one map with the quarter-pixel offset towards the higher neighbour -> (col, row, value)."""
-    r, c = np.unravel_index(np.argmax(hm), hm.shape)
-    val = hm[r, c]
-    col, row = float(c), float(r)
-    if 0 < c < hm.shape[1] - 1:
-        col += 0.25 * np.sign(hm[r, c + 1] - hm[r, c - 1])
-    if 0 < r < hm.shape[0] - 1:
-        row += 0.25 * np.sign(hm[r + 1, c] - hm[r - 1, c])
-    return col, row, float(val)
-
-
-def decode_argmax(maps: np.ndarray, input_size: int = 256) -> tuple[np.ndarray, np.ndarray]:
-    """(3 J, hm, hm) -> (J3D256 (J, 3), score (J,)). Per joint the plane with the highest peak
-    gives its two coordinates, the plane with the second highest the missing one."""
-    hm = maps.shape[-1]
-    scale = input_size / hm
-    maps = maps.reshape(NUM_JOINTS, 3, hm, hm)
-    out = np.zeros((NUM_JOINTS, 3))
-    score = np.zeros(NUM_JOINTS)
-    for j in range(NUM_JOINTS):
-        peaks = [_peak(maps[j, k]) for k in range(3)]
-        order = np.argsort([-p[2] for p in peaks], kind="stable")
-        coords = [None, None, None]
-        for k in order:
-            a, b = _AXES[PLANES[k]]
-            col, row, _ = peaks[k]
-            for axis, val in ((a, col), (b, row)):
-                if coords[axis] is None:
-                    coords[axis] = val
-        out[j] = [(c + 0.5) * scale - 0.5 for c in coords]
-        score[j] = peaks[order[0]][2]
-    return out, score
+        own = prof[..., :, b, :, None] * prof[..., :, a, None, :]     # rows along b, columns along a
+        own[..., sym, :, :] = np.maximum(own[..., sym, :, :], own[..., MIRROR[sym], :, :] * mirror_peak)
+        planes.append(own)
+    maps = np.stack(planes, -3)                                       # (..., J, 3, hm, hm)
+    return maps.reshape(maps.shape[:-4] + (3 * NUM_JOINTS, heatmap_size, heatmap_size))

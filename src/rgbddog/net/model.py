@@ -11,13 +11,16 @@ joint), as `data.targets.heatmaps`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
 from ..body.skeleton import NUM_JOINTS
+from ..errors import InputError
 
 
 @dataclass(frozen=True)
@@ -27,11 +30,30 @@ class HourglassConfig:
     depth: int = 4                 # down-samplings inside each hourglass
     input_size: int = 256
     out_maps: int = 3 * NUM_JOINTS
+    # how depth enters and how the maps code it (data.targets.depth_input / normalise_joints):
+    # "paper": depth / 8 m in, root depth over 8 m and offsets over +-offset_range_mm in the maps;
+    # "relative": (depth - median dog depth) and the mask in, every joint over +-offset_range_mm.
+    depth_coding: str = "paper"
+    offset_range_mm: float = 2000.0
+
+    @property
+    def in_channels(self) -> int:
+        return 1 if self.depth_coding == "paper" else 2
 
     @staticmethod
     def cpu_small() -> "HourglassConfig":
-        """A lighter model for CPU training: 128x128 input, 32x32 maps, 64 features."""
-        return HourglassConfig(stacks=2, features=64, depth=3, input_size=128)
+        """A lighter model for CPU training: 128x128 input, 32x32 maps, 64 features, relative depth
+        coding over +-1 m (a 32-pixel map over +-2 m would be 12.5 cm per pixel)."""
+        return HourglassConfig(stacks=2, features=64, depth=3, input_size=128, depth_coding="relative",
+                               offset_range_mm=1000.0)
+
+    @staticmethod
+    def named(name: str) -> "HourglassConfig":
+        configs = {"paper": HourglassConfig(), "cpu_small": HourglassConfig.cpu_small(),
+                   "cpu_medium": replace(HourglassConfig.cpu_small(), features=128)}
+        if name not in configs:
+            raise InputError(f"unknown model config '{name}'; choose from {', '.join(configs)}")
+        return configs[name]
 
     @property
     def heatmap_size(self) -> int:
@@ -79,7 +101,7 @@ class StackedHourglass(nn.Module):
         self.cfg = cfg
         c = cfg.features
         # stem: 1 channel at S -> c channels at S/4
-        self.stem = nn.Sequential(nn.Conv2d(1, c // 4, 7, stride=2, padding=3), nn.BatchNorm2d(c // 4), nn.ReLU(),
+        self.stem = nn.Sequential(nn.Conv2d(cfg.in_channels, c // 4, 7, stride=2, padding=3), nn.BatchNorm2d(c // 4), nn.ReLU(),
                                   Residual(c // 4, c // 2), nn.MaxPool2d(2), Residual(c // 2, c // 2), Residual(c // 2, c))
         self.hourglasses = nn.ModuleList([Hourglass(cfg.depth, c) for _ in range(cfg.stacks)])
         self.features = nn.ModuleList([nn.Sequential(Residual(c, c), nn.Conv2d(c, c, 1), nn.BatchNorm2d(c), nn.ReLU())
@@ -104,3 +126,36 @@ class StackedHourglass(nn.Module):
 def stacked_mse(outputs: list[torch.Tensor], target: torch.Tensor) -> torch.Tensor:
     """The paper's loss: MSE between the target maps and every stack's maps, summed over stacks."""
     return sum(F.mse_loss(o, target) for o in outputs)
+
+
+def save_model(model: StackedHourglass, path: str | Path, card: dict | None = None) -> None:
+    """Weights as safetensors (atomic), the config and an optional model-card dict in its metadata."""
+    from safetensors.torch import save_file
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    meta = {"config": json.dumps(asdict(model.cfg)), "card": json.dumps(card or {})}
+    save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, str(tmp), metadata=meta)
+    tmp.replace(path)
+
+
+def load_model(path: str | Path, device: str = "cpu") -> StackedHourglass:
+    """A model saved by `save_model` (safetensors) or a training checkpoint (torch, loaded weights-only)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"model file '{path}' not found")
+    try:
+        if path.suffix == ".safetensors":
+            from safetensors import safe_open
+            with safe_open(str(path), framework="pt") as f:
+                meta = f.metadata() or {}
+                state = {k: f.get_tensor(k) for k in f.keys()}
+            cfg = HourglassConfig(**json.loads(meta["config"]))
+        else:
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+            state, cfg = ckpt["model"], HourglassConfig(**ckpt["model_config"])
+        model = StackedHourglass(cfg)
+        model.load_state_dict(state)
+    except Exception as e:  # noqa: BLE001 - any failure here means the file is not a usable model
+        raise InputError(f"model file '{path}' is corrupt or not an rgbddog model ({type(e).__name__}); "
+                         "re-download it or point --model at another file") from None
+    return model.to(device).eval()

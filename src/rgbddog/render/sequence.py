@@ -15,7 +15,6 @@ import numpy as np
 
 from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics, linear_blend_skinning
-from ..body.skeleton import JOINT_NAMES
 from ..errors import InputError
 from ..io.bvh import Motion
 from ..io.files import atomic_write, atomic_write_text
@@ -61,10 +60,8 @@ def parse_frames(spec: str | None, num_frames: int) -> range:
 
 
 def gt_header() -> list[str]:
-    cols = ["frame", "in_view"]
-    for n in JOINT_NAMES:
-        cols += [f"{n}_x", f"{n}_y", f"{n}_z", f"{n}_u", f"{n}_v"]
-    return cols
+    from ..io.joints_csv import GT_PREFIX, GT_FIELDS, header
+    return header(GT_PREFIX, GT_FIELDS)
 
 
 NOISE_MODELS = ("none", "kinect_v2", "structured_light")

@@ -1,0 +1,81 @@
+"""The paper's accuracy metrics (Sec. 4), batched over frames, by joint group.
+
+3D metrics are in "head units": both skeletons are scaled by the factor that
+makes the ground truth's head bone (head -> nose) 2 units long, as the paper's
+tables (we scale the prediction by the ground truth's factor rather than by its
+own head length, so a wrong predicted head does not rescale the whole error).
+
+- MPJPE: mean joint distance after aligning the roots (translation only).
+- PA-MPJPE: after a Procrustes alignment (rotation, translation and scale).
+- PCK 3D / PA-PCK 3D: fraction of joints within 1 unit (half the head bone).
+- PCK 2D: fraction of joints within 0.05 * sqrt(A) pixels, A = the dog's mask area
+  in the full image (the paper's "alpha * A" read as a length).
+
+Inputs: joints (F, 43, 3) in metres (camera frame), pixels (F, 43, 2).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..body.skeleton import BODY_JOINTS, HEAD_JOINTS, JOINT_INDEX, TAIL_JOINTS
+
+GROUPS = {"All": tuple(range(43)), "Head": HEAD_JOINTS, "Body": BODY_JOINTS, "Tail": TAIL_JOINTS}
+METRICS_3D = ("MPJPE", "PA-MPJPE", "PCK3D", "PA-PCK3D")
+HEAD, NOSE = JOINT_INDEX["head"], JOINT_INDEX["nose"]
+
+
+def head_scale(gt: np.ndarray) -> np.ndarray:
+    """(F, J, 3) -> (F,) factor that makes each ground-truth head bone 2 units long."""
+    return 2.0 / np.maximum(np.linalg.norm(gt[:, HEAD] - gt[:, NOSE], axis=-1), 1e-9)
+
+
+def procrustes_align(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """(F, J, 3) predictions moved onto gt by the best similarity transform per frame (Umeyama)."""
+    mp, mg = pred.mean(1, keepdims=True), gt.mean(1, keepdims=True)
+    p, g = pred - mp, gt - mg
+    U, S, Vt = np.linalg.svd(np.einsum("fji,fjk->fik", p, g))
+    d = np.sign(np.linalg.det(np.einsum("fij,fjk->fik", U, Vt)))
+    D = np.ones_like(S)
+    D[:, -1] = d
+    R = np.einsum("fij,fj,fjk->fik", U, D, Vt)              # p @ R ~ g
+    scale = (S * D).sum(-1) / np.maximum((p ** 2).sum((1, 2)), 1e-12)
+    return scale[:, None, None] * np.einsum("fji,fik->fjk", p, R) + mg
+
+
+def joint_errors_3d(pred: np.ndarray, gt: np.ndarray) -> dict[str, np.ndarray]:
+    """(F, J, 3) metres -> per-joint distances (F, J) in head units: root-aligned and Procrustes-aligned."""
+    s = head_scale(gt)[:, None, None]
+    p, g = pred * s, gt * s
+    root = np.linalg.norm((p - p[:, :1]) - (g - g[:, :1]), axis=-1)
+    pa = np.linalg.norm(procrustes_align(p, g) - g, axis=-1)
+    return {"root": root, "pa": pa}
+
+
+def metrics_3d(pred: np.ndarray, gt: np.ndarray) -> dict[str, dict[str, float]]:
+    """metric -> group -> value, over all frames and the group's joints."""
+    e = joint_errors_3d(pred, gt)
+    out = {}
+    for name, err, pck in (("MPJPE", e["root"], False), ("PA-MPJPE", e["pa"], False),
+                           ("PCK3D", e["root"], True), ("PA-PCK3D", e["pa"], True)):
+        out[name] = {g: float(((err[:, list(j)] <= 1.0) if pck else err[:, list(j)]).mean()) for g, j in GROUPS.items()}
+    return out
+
+
+def metrics_2d(pred_uv: np.ndarray, gt_uv: np.ndarray, mask_area: np.ndarray) -> dict[str, dict[str, float]]:
+    """(F, J, 2) pixels, (F,) mask areas in pixels -> PCK2D and the mean pixel error, by group."""
+    err = np.linalg.norm(pred_uv - gt_uv, axis=-1)
+    thr = 0.05 * np.sqrt(np.asarray(mask_area, float))[:, None]
+    return {"PCK2D": {g: float((err[:, list(j)] <= thr).mean()) for g, j in GROUPS.items()},
+            "px": {g: float(err[:, list(j)].mean()) for g, j in GROUPS.items()}}
+
+
+def format_table(rows: list[tuple[str, str, dict[str, dict[str, float]]]]) -> str:
+    """Paper layout: one block per (dog, method), one line per metric, columns All Head Body Tail.
+    rows: (dog, method, metric -> group -> value)."""
+    head = f"{'dog':16s} {'method':14s} {'metric':9s}" + "".join(f"{g:>8s}" for g in GROUPS)
+    lines = [head, "-" * len(head)]
+    for dog, method, table in rows:
+        for k, (metric, by_group) in enumerate(table.items()):
+            lead = f"{dog:16s} {method:14s}" if k == 0 else " " * 31
+            lines.append(f"{lead} {metric:9s}" + "".join(f"{by_group[g]:8.3f}" for g in GROUPS))
+    return "\n".join(lines)

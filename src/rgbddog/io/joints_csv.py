@@ -1,0 +1,79 @@
+"""CSV files of joints per frame, in the dataset's joint order and names.
+
+- joints3d.csv: frame, <joint>_x, <joint>_y, <joint>_z, <joint>_score   (camera frame, metres)
+- joints2d.csv: frame, mask_area, <joint>_u, <joint>_v, <joint>_score    (full-image pixels)
+- gt.csv (written by `rgbddog render`): frame, in_view, <joint>_x, _y, _z, _u, _v
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..body.skeleton import JOINT_NAMES, NUM_JOINTS
+from ..errors import InputError
+from .files import atomic_write_text
+
+
+GT_PREFIX, GT_FIELDS = ["frame", "in_view"], ("x", "y", "z", "u", "v")
+
+
+def header(prefix: list[str], fields: tuple[str, ...]) -> list[str]:
+    return prefix + [f"{n}_{f}" for n in JOINT_NAMES for f in fields]
+
+
+def write_joints3d(path: Path, frames, joints_cam, score) -> None:
+    rows = [",".join(header(["frame"], ("x", "y", "z", "score")))]
+    for f, j, s in zip(frames, joints_cam, score):
+        vals = np.concatenate([j, s[:, None]], 1).reshape(-1)
+        rows.append(f"{int(f)}," + ",".join(f"{v:.5f}" for v in vals))
+    atomic_write_text(path, "\n".join(rows) + "\n")
+
+
+def write_joints2d(path: Path, frames, uv, score, mask_area) -> None:
+    rows = [",".join(header(["frame", "mask_area"], ("u", "v", "score")))]
+    for f, p, s, a in zip(frames, uv, score, mask_area):
+        vals = np.concatenate([p, s[:, None]], 1).reshape(-1)
+        rows.append(f"{int(f)},{int(a)}," + ",".join(f"{v:.3f}" for v in vals))
+    atomic_write_text(path, "\n".join(rows) + "\n")
+
+
+def read_table(path: Path, prefix: list[str], fields: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """A joints CSV -> {'frame': (F,), <prefix col>: (F,), <field>: (F, 43)} after checking the header."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"'{path}' not found")
+    lines = path.read_text().splitlines()
+    want = header(prefix, fields)
+    if not lines or lines[0].split(",") != want:
+        raise InputError(f"'{path}' does not have the expected header ({','.join(want[:4])},...)")
+    try:
+        data = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:] if ln.strip()], ndmin=2)
+    except ValueError:
+        raise InputError(f"'{path}' has a non-numeric value") from None
+    if data.size == 0:
+        raise InputError(f"'{path}' has no rows")
+    if data.shape[1] != len(want):
+        raise InputError(f"'{path}': rows have {data.shape[1]} values, the header {len(want)}")
+    out = {c: data[:, i] for i, c in enumerate(prefix)}
+    per = data[:, len(prefix):].reshape(len(data), NUM_JOINTS, len(fields))
+    for k, f in enumerate(fields):
+        out[f] = per[:, :, k]
+    return out
+
+
+def read_joints3d(path: Path):
+    t = read_table(path, ["frame"], ("x", "y", "z", "score"))
+    return t["frame"].astype(int), np.stack([t["x"], t["y"], t["z"]], -1), t["score"]
+
+
+def read_joints2d(path: Path):
+    t = read_table(path, ["frame", "mask_area"], ("u", "v", "score"))
+    return t["frame"].astype(int), np.stack([t["u"], t["v"]], -1), t["score"], t["mask_area"]
+
+
+def read_gt(path: Path):
+    """gt.csv -> (frames (F,), in_view (F,) bool, joints_cam (F, 43, 3), uv (F, 43, 2))."""
+    t = read_table(path, GT_PREFIX, GT_FIELDS)
+    return (t["frame"].astype(int), t["in_view"] > 0, np.stack([t["x"], t["y"], t["z"]], -1),
+            np.stack([t["u"], t["v"]], -1))

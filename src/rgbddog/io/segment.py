@@ -1,0 +1,62 @@
+"""A dog mask from the depth image alone, for recordings without masks.
+
+A simple, documented fallback (not a learnt segmenter): back-project the valid
+pixels, fit the floor as the dominant plane (RANSAC over points in the lower half
+of the image), drop everything within `floor_margin` of it or beyond `max_depth`,
+and keep the largest connected blob. It works for a dog standing on a visible
+floor with nothing else nearby; a person or furniture next to the dog can be
+picked instead, so give masks (`mask/`) when you have them.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from ..errors import InputError
+
+
+def fit_floor(points: np.ndarray, rng: np.random.Generator, iters: int = 200, tol: float = 0.02):
+    """RANSAC plane through (N, 3) points -> (unit normal n, offset d) with n.p + d = 0, or None."""
+    if len(points) < 50:
+        return None
+    best, best_count = None, 0
+    for _ in range(iters):
+        a, b, c = points[rng.choice(len(points), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n)
+        if norm < 1e-9:
+            continue
+        n = n / norm
+        d = -n @ a
+        count = int((np.abs(points @ n + d) < tol).sum())
+        if count > best_count:
+            best, best_count = (n, d), count
+    return best if best_count > 0.2 * len(points) else None
+
+
+def mask_from_depth(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float, max_depth: float = 6.0,
+                    floor_margin: float = 0.03, seed: int = 0) -> np.ndarray:
+    """(H, W) depth in metres (0 = no reading), OpenCV intrinsics -> (H, W) bool mask of the largest object
+    standing on the floor."""
+    H, W = depth_m.shape
+    valid = (depth_m > 0) & (depth_m < max_depth)
+    if not valid.any():
+        raise InputError("no valid depth readings in the frame: cannot find the dog")
+    v, u = np.mgrid[0:H, 0:W]
+    z = depth_m
+    pts = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], -1)
+    rng = np.random.default_rng(seed)
+    lower = valid & (v > H / 2)
+    sample = pts[lower]
+    if len(sample) > 5000:
+        sample = sample[rng.choice(len(sample), 5000, replace=False)]
+    plane = fit_floor(sample, rng)
+    keep = valid.copy()
+    if plane is not None:
+        n, d = plane if plane[1] > 0 else (-plane[0], -plane[1])      # the camera (origin) on the positive side
+        keep &= pts @ n + d > floor_margin
+    labels, count = ndimage.label(keep)
+    if count == 0:
+        raise InputError("nothing stands above the floor in this frame: cannot find the dog (give a mask)")
+    sizes = ndimage.sum(keep, labels, range(1, count + 1))
+    return labels == (1 + int(np.argmax(sizes)))

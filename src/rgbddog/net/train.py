@@ -1,0 +1,336 @@
+"""Training of the stacked hourglass on rendered shards (nanoGPT's train.py in spirit: one config,
+one explicit loop).
+
+    rgbddog train --data DATASET_DIR --out RUN_DIR [--model cpu_small] [--steps N] [--minutes M]
+    torchrun --nproc_per_node 4 -m rgbddog.net.train --data ... --out ...      # several GPUs (DDP)
+
+- Resumable: RUN_DIR/ckpt.pt (weights, optimiser, step; written atomically every `ckpt_minutes`
+  and at the end) is picked up by a rerun with the same RUN_DIR; the batch order and the
+  augmentation are functions of (seed, step), so a resumed run sees what the killed one would have.
+- Progress on stderr: step, loss, images/s, and the validation PA-MPJPE / PCK every `eval_every`.
+- RUN_DIR/log.jsonl: one line per evaluation (step, hours, loss, metrics): accuracy against time.
+- Augmentation (batched, torch): scale/shift of the crop, left/right mirroring, depth noise and
+  dropped pixels, one random occluding square.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..body.skeleton import MIRROR
+from ..data.dataset import load_split
+from ..data.targets import CropTransform, denormalise_joints, depth_input, heatmaps, normalise_joints
+from ..errors import InputError
+from ..eval.metrics import metrics_3d
+from .decode import decode_soft
+from .model import HourglassConfig, StackedHourglass, save_model, stacked_mse
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    data: str = "data/train"
+    out: str = "runs/cpu_small"
+    model: str = "cpu_small"          # HourglassConfig.named
+    steps: int = 12000
+    batch_size: int = 16
+    lr: float = 1e-3                  # Adam; the paper used RMSprop 2.5e-3 at batch 6 (optimizer="rmsprop")
+    optimizer: str = "adam"
+    warmup_steps: int = 200
+    eval_every: int = 500
+    val_every_kth_shard: int = 20     # validation: every k-th shard of the dataset, left out of training
+    val_samples: int = 400
+    ckpt_minutes: float = 3.0
+    minutes: float = 0.0              # > 0: stop (with a checkpoint) after this long; rerun to go on
+    stop_at_step: int = 0             # > 0: stop (with a checkpoint) at this step; rerun to go on (cluster time limits)
+    augment: bool = True
+    seed: int = 0
+    device: str = "auto"
+    bf16: bool = True                 # bf16 autocast where the device has fast bf16 (CPUs with AMX/AVX512-BF16: 2.5x)
+    threads: int = 0                  # torch CPU threads; 0 = torch's default
+
+
+# ---------------------------------------------------------------- data
+
+@dataclass(frozen=True)
+class Samples:
+    """Network inputs (N, C, S, S) float32 and targets J3D in input pixels (N, 43, 3), plus what
+    evaluation needs to go back to camera space."""
+    inputs: np.ndarray
+    joints_in: np.ndarray
+    crop: np.ndarray
+    ref_depth: np.ndarray
+    intrinsics: np.ndarray
+    joints_cam: np.ndarray
+    uv: np.ndarray
+
+
+def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
+    """Shard arrays (`load_split`) -> inputs and coded targets for this model's depth coding."""
+    S = arrays["depth"].shape[-1]
+    if S != mcfg.input_size:
+        raise InputError(f"dataset crops are {S}x{S} but the model takes {mcfg.input_size}: "
+                         "set crop_size in the dataset config to the model's input_size")
+    depth_m = arrays["depth"].astype(np.float32) / 1000.0
+    inputs = depth_input(depth_m, arrays["mask"], mcfg.depth_coding, mcfg.offset_range_mm)
+    n = len(depth_m)
+    joints_in = np.empty((n, 43, 3), np.float32)
+    ref = np.zeros(n)
+    for i in range(n):
+        tf = CropTransform(*arrays["crop"][i], S)
+        valid = arrays["mask"][i] & (depth_m[i] > 0)
+        ref[i] = np.median(depth_m[i][valid]) if valid.any() else arrays["joints_cam"][i, 0, 2]
+        joints_in[i] = normalise_joints(arrays["uv"][i], arrays["joints_cam"][i, :, 2], tf,
+                                        offset_range_mm=mcfg.offset_range_mm,
+                                        ref_depth_m=ref[i] if mcfg.depth_coding == "relative" else None)
+    return Samples(inputs, joints_in, arrays["crop"], ref, arrays["intrinsics"], arrays["joints_cam"], arrays["uv"])
+
+
+def to_camera(joints_in: np.ndarray, s: Samples, idx: np.ndarray, mcfg: HourglassConfig):
+    """Decoded (B, 43, 3) input-pixel joints of samples idx -> (camera joints (B, 43, 3) m, pixels (B, 43, 2))."""
+    cams, uvs = [], []
+    for k, i in enumerate(idx):
+        tf = CropTransform(*s.crop[i], mcfg.input_size)
+        fx, fy, cx, cy = s.intrinsics[i]
+        c, uv = denormalise_joints(joints_in[k], tf, fx, fy, cx, cy, offset_range_mm=mcfg.offset_range_mm,
+                                   ref_depth_m=s.ref_depth[i] if mcfg.depth_coding == "relative" else None)
+        cams.append(c)
+        uvs.append(uv)
+    return np.stack(cams), np.stack(uvs)
+
+
+def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
+    """Batched augmentation of inputs (B, C, S, S) and joints in input pixels (B, 43, 3)."""
+    B, C, S, _ = x.shape
+    u = lambda *shape: torch.rand(*shape, generator=gen)
+    # scale / shift of the crop (nearest resampling: depth is never blended across the silhouette)
+    scale = 0.85 + 0.3 * u(B)
+    shift = (u(B, 2) - 0.5) * 0.16 * S
+    theta = torch.zeros(B, 2, 3)
+    theta[:, 0, 0] = theta[:, 1, 1] = 1.0 / scale
+    theta[:, :, 2] = -(2.0 * shift / S) / scale[:, None]
+    grid = F.affine_grid(theta, list(x.shape), align_corners=False)
+    x = F.grid_sample(x, grid, mode="nearest", padding_mode="zeros", align_corners=False)
+    c = (S - 1) / 2.0
+    j = j.clone()
+    j[..., :2] = (j[..., :2] - c) * scale[:, None, None] + c + shift[:, None, :]
+    # mirror: flip the image, reflect x, swap left and right joints
+    flip = u(B) < 0.5
+    x = torch.where(flip[:, None, None, None], x.flip(-1), x)
+    jm = j[:, torch.as_tensor(MIRROR)].clone()
+    jm[..., 0] = S - 1 - jm[..., 0]
+    j = torch.where(flip[:, None, None], jm, j)
+    # depth noise on the dog, dropped pixels, and one occluding square (all channels zero = no reading)
+    noise = torch.randn(B, 1, S, S, generator=gen) * (0.01 * u(B))[:, None, None, None]
+    x[:, :1] = torch.where(x[:, -1:] > 0, x[:, :1] + noise, x[:, :1])
+    keep = (u(B, 1, S, S) > 0.05 * u(B)[:, None, None, None]).float()
+    side = (0.1 + 0.3 * u(B)) * S * (u(B) < 0.5)
+    x0, y0 = u(B) * S, u(B) * S
+    g = torch.arange(S).float()
+    sq = ((g[None, :] >= x0[:, None]) & (g[None, :] < x0[:, None] + side[:, None]))[:, None, :] & \
+         ((g[None, :] >= y0[:, None]) & (g[None, :] < y0[:, None] + side[:, None]))[:, :, None]
+    x = x * keep * (~sq[:, None]).float()
+    return x, j
+
+
+def target_maps(joints_in: np.ndarray, mcfg: HourglassConfig) -> torch.Tensor:
+    return torch.from_numpy(heatmaps(joints_in, mcfg.input_size, mcfg.heatmap_size))
+
+
+# ---------------------------------------------------------------- evaluation
+
+def fast_bf16(device: str) -> bool:
+    """Whether bf16 autocast pays on this device: CUDA with bf16, or a CPU with AMX / AVX512-BF16."""
+    if device.startswith("cuda"):
+        return torch.cuda.is_bf16_supported()
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return " amx_bf16" in flags or " avx512_bf16" in flags
+
+
+@torch.no_grad()
+def predict_maps(model: StackedHourglass, inputs: np.ndarray, device: str = "cpu", bf16: bool = True) -> np.ndarray:
+    """(B, C, S, S) inputs -> the last stack's maps (B, 129, S/4, S/4) float32."""
+    model.eval()
+    with torch.autocast(device.split(":")[0], dtype=torch.bfloat16, enabled=bf16 and fast_bf16(device)):
+        x = torch.from_numpy(np.ascontiguousarray(inputs)).to(device, memory_format=torch.channels_last)
+        return model(x)[-1].float().cpu().numpy()
+
+
+def predict_joints(model: StackedHourglass, inputs: np.ndarray, device="cpu", batch: int = 64, decoder=decode_soft):
+    """(N, C, S, S) inputs -> decoded input-pixel joints (N, 43, 3) and scores (N, 43)."""
+    out_j, out_s = [], []
+    for k in range(0, len(inputs), batch):
+        j, s = decoder(predict_maps(model, inputs[k:k + batch], device), model.cfg.input_size)
+        out_j.append(j)
+        out_s.append(s)
+    return np.concatenate(out_j), np.concatenate(out_s)
+
+
+def validate(model, val: Samples, device) -> dict:
+    idx = np.arange(len(val.inputs))
+    j_in, _ = predict_joints(model, val.inputs, device)
+    cam, _ = to_camera(j_in, val, idx, model.cfg)
+    m = metrics_3d(cam, val.joints_cam)
+    return {"MPJPE": m["MPJPE"]["All"], "PA-MPJPE": m["PA-MPJPE"]["All"], "PA-PCK3D": m["PA-PCK3D"]["All"]}
+
+
+# ---------------------------------------------------------------- loop
+
+def _lr(cfg: TrainConfig, step: int) -> float:
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    t = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
+    return cfg.lr * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(t, 1.0))))
+
+
+def _save_checkpoint(path: Path, model, opt, step: int, cfg: TrainConfig, elapsed_s: float):
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save({"model": model.state_dict(), "optim": opt.state_dict(), "step": step, "elapsed_s": elapsed_s,
+                "model_config": asdict(model.cfg), "train_config": asdict(cfg)}, tmp)
+    os.replace(tmp, path)
+
+
+def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True)) -> Path:
+    """Train (or resume) into cfg.out; returns the path of the final weights (model.safetensors)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    if world > 1:
+        torch.distributed.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    if cfg.device == "auto":
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu"
+    else:
+        device = cfg.device
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    mcfg = HourglassConfig.named(cfg.model)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    t_load = time.time()
+    arrays = load_split(cfg.data, "train")
+    val_mask = arrays["shard"] % cfg.val_every_kth_shard == 0
+    train_set = prepare({k: v[~val_mask] for k, v in arrays.items()}, mcfg)
+    val_idx = np.flatnonzero(val_mask)
+    val_idx = val_idx[np.random.default_rng(cfg.seed).permutation(len(val_idx))[:cfg.val_samples]]
+    val_set = prepare({k: v[val_idx] for k, v in arrays.items()}, mcfg)
+    del arrays
+    N = len(train_set.inputs)
+    if rank == 0:
+        log(f"data: {N} training / {len(val_set.inputs)} validation samples ({time.time() - t_load:.0f} s to load)")
+
+    model = StackedHourglass(mcfg).to(device, memory_format=torch.channels_last)
+    use_bf16 = cfg.bf16 and fast_bf16(device)
+    if cfg.optimizer == "rmsprop":
+        opt = torch.optim.RMSprop(model.parameters(), lr=cfg.lr)
+    else:
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    ckpt_path = out / "ckpt.pt"
+    step, elapsed = 0, 0.0
+    if ckpt_path.is_file():
+        try:
+            ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+            model.load_state_dict(ck["model"])
+            opt.load_state_dict(ck["optim"])
+            step, elapsed = int(ck["step"]), float(ck["elapsed_s"])
+        except Exception as e:  # noqa: BLE001
+            raise InputError(f"checkpoint '{ckpt_path}' is corrupt ({type(e).__name__}): delete it to start over") from None
+        if rank == 0:
+            log(f"resumed from {ckpt_path} at step {step} ({elapsed / 3600:.2f} h trained)")
+    ddp_model = model
+    if world > 1:
+        ddp_model = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device] if "cuda" in device else None)
+
+    t0, last_ckpt, seen, t_rate = time.time(), time.time(), 0, time.time()
+    loss_avg = None
+    while step < cfg.steps:
+        if (cfg.minutes and (time.time() - t0) / 60 >= cfg.minutes) or (cfg.stop_at_step and step >= cfg.stop_at_step):
+            break
+        model.train()
+        first = (step * world + rank) * cfg.batch_size
+        idx = _batch_indices(first, cfg.batch_size, N, cfg.seed)
+        x = torch.from_numpy(train_set.inputs[idx])
+        j = torch.from_numpy(train_set.joints_in[idx])
+        if cfg.augment:
+            gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step * world + rank)
+            x, j = augment(x, j, gen)
+        target = target_maps(j.numpy(), mcfg).to(device)
+        for group in opt.param_groups:
+            group["lr"] = _lr(cfg, step)
+        with torch.autocast(device.split(":")[0], dtype=torch.bfloat16, enabled=use_bf16):
+            maps = ddp_model(x.to(device, memory_format=torch.channels_last))
+        loss = stacked_mse([m.float() for m in maps], target)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        seen += cfg.batch_size * world
+        loss_avg = loss.item() if loss_avg is None else 0.98 * loss_avg + 0.02 * loss.item()
+        if rank != 0:
+            continue
+        if step % 50 == 0:
+            rate = seen / (time.time() - t_rate)
+            log(f"step {step}/{cfg.steps}  loss {loss_avg * 1e3:.3f}e-3  {rate:.1f} img/s  lr {_lr(cfg, step):.2e}")
+        if step % cfg.eval_every == 0 or step == cfg.steps:
+            v = validate(model, val_set, device)
+            hours = (elapsed + time.time() - t0) / 3600
+            log(f"  val @ {step}: PA-MPJPE {v['PA-MPJPE']:.3f}  MPJPE {v['MPJPE']:.3f}  PA-PCK3D {v['PA-PCK3D']:.3f}"
+                f"  ({hours:.2f} h)")
+            with open(out / "log.jsonl", "a") as f:
+                f.write(json.dumps({"step": step, "hours": round(hours, 4), "loss": loss_avg, **v}) + "\n")
+        if time.time() - last_ckpt > cfg.ckpt_minutes * 60:
+            _save_checkpoint(ckpt_path, model, opt, step, cfg, elapsed + time.time() - t0)
+            last_ckpt = time.time()
+    if rank == 0:
+        _save_checkpoint(ckpt_path, model, opt, step, cfg, elapsed + time.time() - t0)
+        card = {"steps": step, "train_hours": round((elapsed + time.time() - t0) / 3600, 3),
+                "train_samples": N, "train_config": asdict(cfg)}
+        save_model(model, out / "model.safetensors", card)
+        log(f"saved {out / 'model.safetensors'} at step {step}")
+    if world > 1:
+        torch.distributed.destroy_process_group()
+    return out / "model.safetensors"
+
+
+def _batch_indices(first: int, batch: int, n: int, seed: int) -> np.ndarray:
+    """Samples first..first+batch-1 of the endless stream of seeded per-epoch permutations."""
+    out = []
+    for i in range(first, first + batch):
+        epoch, k = divmod(i, n)
+        out.append(_permutation(seed, epoch, n)[k])
+    return np.array(out)
+
+
+_perm_cache: dict = {}
+
+
+def _permutation(seed: int, epoch: int, n: int) -> np.ndarray:
+    key = (seed, epoch, n)
+    if key not in _perm_cache:
+        _perm_cache.clear()
+        _perm_cache[key] = np.random.default_rng([seed, epoch]).permutation(n)
+    return _perm_cache[key]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Train the pose network (see module docstring).")
+    for f in fields(TrainConfig):
+        kind = {bool: lambda s: s.lower() in ("1", "true", "yes")}.get(type(f.default), type(f.default))
+        ap.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=f.default)
+    train(TrainConfig(**vars(ap.parse_args(argv))))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,43 @@
+import numpy as np
+import pytest
+
+from rgbddog.eval.metrics import format_table, head_scale, metrics_2d, metrics_3d, procrustes_align
+from rgbddog.body.rotations import rotvec_to_matrix
+
+
+def _skeletons(dogs, n=4):
+    j = dogs["beagle"].neutral_joints
+    return np.stack([j + [0.1 * k, 0.0, 2.0] for k in range(n)])
+
+
+def test_procrustes_recovers_a_similarity_transform(dogs):
+    gt = _skeletons(dogs)
+    R = rotvec_to_matrix(np.array([0.3, -1.1, 0.4]))
+    pred = 1.7 * gt @ R.T + [0.5, -0.2, 3.0]
+    assert np.abs(procrustes_align(pred, gt) - gt).max() < 1e-9
+    m = metrics_3d(pred, gt)
+    assert m["PA-MPJPE"]["All"] < 1e-8 and m["PA-PCK3D"]["All"] == 1.0
+    assert m["MPJPE"]["All"] > 1.0                      # rotation and scale are errors without alignment
+
+
+def test_head_units_and_pck_threshold(dogs):
+    gt = _skeletons(dogs)
+    s = head_scale(gt)
+    head = np.linalg.norm(gt[:, 19] - gt[:, 20], axis=-1)
+    assert np.allclose(s * head, 2.0)
+    # every joint but the root moved by 0.9 head units: PCK counts them, 1.1 units does not
+    for shift, pck in ((0.9, 1.0), (1.1, 1 / 43)):
+        pred = gt.copy()
+        pred[:, 1:, 0] += shift / s[:, None]
+        m = metrics_3d(pred, gt)
+        assert m["PCK3D"]["All"] == pytest.approx(pck) and m["MPJPE"]["All"] == pytest.approx(shift * 42 / 43)
+
+
+def test_pck2d_and_table():
+    gt = np.zeros((2, 43, 2))
+    pred = gt + [[3.0, 4.0]]                             # 5 px off
+    m = metrics_2d(pred, gt, np.array([100 ** 2, 120 ** 2]))       # thresholds 5 and 6 px
+    assert m["PCK2D"]["All"] == 1.0 and m["px"]["All"] == pytest.approx(5.0)
+    assert metrics_2d(pred, gt, np.array([90 ** 2, 90 ** 2]))["PCK2D"]["All"] == 0.0
+    text = format_table([("dog1", "network", m)])
+    assert "All" in text.splitlines()[0] and "PCK2D" in text and "1.000" in text

@@ -1,0 +1,49 @@
+import pytest
+import torch
+
+from rgbddog.data.dataset import DatasetConfig, generate_dataset
+from rgbddog.net.model import load_model
+from rgbddog.net.train import TrainConfig, augment, train
+from rgbddog.errors import InputError
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds")
+    cfg = DatasetConfig(dogs=("beagle",), actions=("walk", "sit"), seconds=0.5, frame_step=10, cameras=3,
+                        mirror=False, noise="kinect_v2", crop_size=128).validate()
+    generate_dataset(cfg, out, list(range(len(cfg.units()))))
+    return out
+
+
+def test_resumed_training_equals_one_run(tiny_data, tmp_path):
+    base = dict(data=str(tiny_data), steps=6, batch_size=4, eval_every=3, val_every_kth_shard=2, val_samples=8,
+                warmup_steps=2)
+    train(TrainConfig(out=str(tmp_path / "a"), **base), log=lambda s: None)
+    train(TrainConfig(out=str(tmp_path / "b"), **(base | {"stop_at_step": 4})), log=lambda s: None)
+    train(TrainConfig(out=str(tmp_path / "b"), **base), log=lambda s: None)          # resumes at step 4
+    a, b = (load_model(tmp_path / r / "model.safetensors").state_dict() for r in "ab")
+    assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-5) for k in a)
+    assert (tmp_path / "a" / "log.jsonl").read_text().count("PA-MPJPE") == 2
+    (tmp_path / "a" / "ckpt.pt").write_bytes(b"corrupt")
+    with pytest.raises(InputError, match="corrupt"):
+        train(TrainConfig(out=str(tmp_path / "a"), **(base | {"steps": 8})), log=lambda s: None)
+    with pytest.raises(InputError, match="corrupt"):
+        load_model(tmp_path / "a" / "ckpt.pt")
+
+
+def test_augmentation_keeps_joints_on_the_image():
+    # a single bright pixel at a joint must move with the joint (scale, shift and mirror)
+    S = 128
+    x = torch.zeros(8, 2, S, S)
+    j = torch.full((8, 43, 3), 64.0)
+    j[:, 3, :2] = torch.tensor([40.0, 50.0])
+    x[:, :, 50, 40] = 1.0
+    xa, ja = augment(x, j, torch.Generator().manual_seed(0))
+    for b in range(8):
+        lit = torch.nonzero(xa[b, 1] > 0)
+        if len(lit):                                   # it may be occluded by the random square
+            r, c = lit.float().mean(0)
+            # the lit pixel is joint 3 or (mirrored) its partner 9
+            d = min(float(torch.dist(torch.stack([c, r]), ja[b, k, :2])) for k in (3, 9))
+            assert d < 1.5, (b, d)
