@@ -6,6 +6,7 @@ fix, exit code 2, and no file written (outputs go to a temp file, then a rename)
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -321,7 +322,9 @@ def dataset_show(data_dir, index, out):
 
 # ------------------------------------------------------------------ network
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "rgbddog_cpu_small.safetensors"
+# the shipped CPU model (models/ in a source checkout); RGBDDOG_MODEL overrides it
+DEFAULT_MODEL = Path(os.environ.get("RGBDDOG_MODEL", Path(__file__).resolve().parents[2] / "models" /
+                                    "rgbddog_cpu_small.safetensors"))
 
 
 @cli.command("train")

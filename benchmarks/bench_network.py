@@ -1,0 +1,115 @@
+"""Accuracy and speed of the pose network.
+
+    .venv/bin/python benchmarks/bench_network.py --test-data DATA_DIR [--model FILE] [--speed] [--train-speed]
+
+Accuracy: the network alone on a test dataset (rgbddog dataset generate --config configs/test_cpu.json),
+both decoders, by dog and by motion, in the paper's layout; also with one random occluding
+square of 75/256 of the crop (the supplementary's robustness test).
+Speed: inference frames/s at batch 1 and 16 (network + decoding) and the full per-frame path;
+training images/s of the model configs.
+"""
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from rgbddog.cli import DEFAULT_MODEL
+from rgbddog.data.dataset import load_split
+from rgbddog.eval.metrics import format_table, metrics_2d, metrics_3d
+from rgbddog.net.decode import DECODERS
+from rgbddog.net.model import HourglassConfig, StackedHourglass, load_model, stacked_mse
+from rgbddog.net.train import predict_maps, prepare, to_camera
+
+
+def occlude(inputs: np.ndarray, rng, side_frac=75 / 256) -> np.ndarray:
+    """One square (zero = no reading) centred on a random dog pixel of each crop."""
+    x = inputs.copy()
+    S = x.shape[-1]
+    side = int(round(side_frac * S))
+    for k in range(len(x)):
+        rows, cols = np.nonzero(x[k, -1] > 0)
+        i = rng.integers(len(rows))
+        r0, c0 = max(0, rows[i] - side // 2), max(0, cols[i] - side // 2)
+        x[k, :, r0:r0 + side, c0:c0 + side] = 0.0
+    return x
+
+
+def accuracy(model, arrays, occluded: bool):
+    s = prepare(arrays, model.cfg)
+    inputs = occlude(s.inputs, np.random.default_rng(0)) if occluded else s.inputs
+    maps = np.concatenate([predict_maps(model, inputs[k:k + 64]) for k in range(0, len(inputs), 64)])
+    area = arrays["mask"].sum((1, 2)) / arrays["crop"][:, 0] ** 2          # dog pixels in the full image
+    out = {}
+    for name, decode in DECODERS.items():
+        j_in, _ = decode(maps, model.cfg.input_size)
+        cam, uv = to_camera(j_in, s, np.arange(len(j_in)), model.cfg)
+        out[name] = (cam, uv)
+    return out, s, area
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--test-data", required=False)
+    ap.add_argument("--model", default=str(DEFAULT_MODEL))
+    ap.add_argument("--speed", action="store_true")
+    ap.add_argument("--train-speed", action="store_true")
+    args = ap.parse_args()
+    model = load_model(args.model)
+    if args.test_data:
+        arrays = load_split(args.test_data)
+        dogs, motions = arrays["dog"].astype(str), arrays["motion"].astype(str)
+        print(f"test set: {len(dogs)} samples, dogs {sorted(set(dogs))}, motions {sorted(set(motions))}")
+        for occluded in (False, True):
+            res, s, area = accuracy(model, arrays, occluded)
+            rows = []
+            for dec in ("paper", "soft") if not occluded else ("soft",):
+                cam, uv = res[dec]
+                groups = [("all test", np.ones(len(dogs), bool))]
+                if dec == "soft" and not occluded:
+                    groups += [(d, dogs == d) for d in sorted(set(dogs))]
+                    groups += [(f"[{m}]", motions == m) for m in sorted(set(motions))]
+                for label, sel in groups:
+                    t = metrics_3d(cam[sel], s.joints_cam[sel]) | metrics_2d(uv[sel], s.uv[sel], area[sel])
+                    rows.append((label, f"CNN {dec}" + (" occl." if occluded else ""), t))
+            print(format_table(rows))
+            print()
+    if args.speed:
+        torch.set_num_threads(torch.get_num_threads())
+        S = model.cfg.input_size
+        for batch in (1, 16):
+            x = np.random.default_rng(0).random((batch, model.cfg.in_channels, S, S)).astype(np.float32)
+            for bf16 in (False, True):
+                predict_maps(model, x, bf16=bf16)
+                t = time.perf_counter()
+                n = 0
+                while time.perf_counter() - t < 5.0:
+                    DECODERS["soft"](predict_maps(model, x, bf16=bf16), S)
+                    n += batch
+                print(f"inference batch {batch:2d} {'bf16' if bf16 else 'fp32'}: "
+                      f"{n / (time.perf_counter() - t):6.1f} frames/s (network + soft decoding)")
+    if args.train_speed:
+        for name in ("cpu_small", "cpu_medium", "paper"):
+            cfg = HourglassConfig.named(name)
+            for bf16 in (False, True):
+                m = StackedHourglass(cfg).to(memory_format=torch.channels_last)
+                opt = torch.optim.Adam(m.parameters())
+                B = 16 if name != "paper" else 6
+                x = torch.rand(B, cfg.in_channels, cfg.input_size, cfg.input_size).to(memory_format=torch.channels_last)
+                tg = torch.rand(B, 129, cfg.heatmap_size, cfg.heatmap_size)
+                times = []
+                for _ in range(4):
+                    t = time.perf_counter()
+                    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                        out = m(x)
+                    loss = stacked_mse([o.float() for o in out], tg)
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+                    times.append(time.perf_counter() - t)
+                print(f"training {name:10s} {'bf16' if bf16 else 'fp32'} batch {B:2d}: "
+                      f"{B / np.median(times[1:]):6.1f} images/s ({sum(p.numel() for p in m.parameters()) / 1e6:.2f}M params)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,70 @@
+"""The shipped model end to end: render a held-out dog on the bundled held-out motion, predict, evaluate."""
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from rgbddog.cli import DEFAULT_MODEL, main
+
+SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "corgi_walk03.bvh"
+
+
+def run(args, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(args)
+    return e.value.code, capsys.readouterr()
+
+
+def run_ok(args, capsys):
+    main(args)
+    return capsys.readouterr()
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec")
+    main(["render", "--dog", "corgi", "--motion", str(SAMPLE), "--frames", "0:40:5", "--noise", "kinect_v2",
+          "--cam-pose", "60,20,2.5", "--out", str(out)])
+    return out
+
+
+def test_shipped_model_accuracy(recording, tmp_path, capsys):
+    assert DEFAULT_MODEL.is_file() and DEFAULT_MODEL.stat().st_size < 20e6
+    pred = tmp_path / "pred"
+    run_ok(["predict", str(recording), "--out", str(pred)], capsys)
+    header = (pred / "joints3d.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["frame", "root_x", "root_y", "root_z", "root_score"] and len(header) == 1 + 43 * 4
+    assert len(list((pred / "overlays").glob("*.png"))) == 8
+    out = run_ok(["evaluate", "--pred", str(pred), "--gt", str(recording / "gt.csv")], capsys).out
+    assert "PA-MPJPE" in out
+    m = json.loads((pred / "metrics.json").read_text())["metrics"]
+    # a corgi and a clip the model never saw, Kinect noise: measured PA-MPJPE BOUND_MEASURED
+    assert m["PA-MPJPE"]["All"] < 99.0 and m["PA-PCK3D"]["All"] > -1.0, m["PA-MPJPE"]
+
+
+def test_bad_inputs(recording, tmp_path, capsys):
+    seq = tmp_path / "seq"
+    shutil.copytree(recording, seq)
+    depth = sorted((seq / "depth").glob("*.png"))
+    Image.fromarray(np.full((424, 512), 90, np.uint8)).save(depth[1])            # an 8-bit image
+    Image.fromarray(np.zeros((424, 512), np.uint8)).save(seq / "mask" / depth[2].name)   # an empty mask
+    pred = tmp_path / "pred"
+    err = run_ok(["predict", str(seq), "--out", str(pred), "--no-overlays"], capsys).err
+    assert "skipped frame" in err and "16-bit" in err and "empty mask" in err
+    rows = (pred / "joints3d.csv").read_text().splitlines()
+    assert len(rows) == 1 + 6 and len((pred / "skipped.csv").read_text().splitlines()) == 3
+    code, cap = run(["predict", str(depth[1]), "--intrinsics", str(seq / "intrinsics.json"), "--out",
+                     str(tmp_path / "p2")], capsys)
+    assert code == 2 and "16-bit" in cap.err and "Traceback" not in cap.err and not (tmp_path / "p2").exists()
+    (seq / "intrinsics.json").unlink()
+    code, cap = run(["predict", str(seq), "--out", str(tmp_path / "p3")], capsys)
+    assert code == 2 and "intrinsics" in cap.err
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"\x00" * 64)
+    code, cap = run(["predict", str(recording), "--out", str(tmp_path / "p4"), "--model", str(bad)], capsys)
+    assert code == 2 and "corrupt" in cap.err and not (tmp_path / "p4").exists()
+    code, cap = run(["evaluate", "--pred", str(tmp_path), "--gt", str(recording / "gt.csv")], capsys)
+    assert code == 2 and "not found" in cap.err
