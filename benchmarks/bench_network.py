@@ -35,10 +35,10 @@ def occlude(inputs: np.ndarray, rng, side_frac=75 / 256) -> np.ndarray:
     return x
 
 
-def accuracy(model, arrays, occluded: bool):
+def accuracy(model, arrays, occluded: bool, flip: bool = False):
     s = prepare(arrays, model.cfg)
     inputs = occlude(s.inputs, np.random.default_rng(0)) if occluded else s.inputs
-    maps = np.concatenate([predict_maps(model, inputs[k:k + 64]) for k in range(0, len(inputs), 64)])
+    maps = np.concatenate([predict_maps(model, inputs[k:k + 64], flip=flip) for k in range(0, len(inputs), 64)])
     area = arrays["mask"].sum((1, 2)) / arrays["crop"][:, 0] ** 2          # dog pixels in the full image
     out = {}
     for name, decode in DECODERS.items():
@@ -60,18 +60,18 @@ def main():
         arrays = load_split(args.test_data)
         dogs, motions = arrays["dog"].astype(str), arrays["motion"].astype(str)
         print(f"test set: {len(dogs)} samples, dogs {sorted(set(dogs))}, motions {sorted(set(motions))}")
-        for occluded in (False, True):
-            res, s, area = accuracy(model, arrays, occluded)
+        for occluded, flip in ((False, False), (False, True), (True, False)):
+            res, s, area = accuracy(model, arrays, occluded, flip)
             rows = []
-            for dec in ("paper", "soft") if not occluded else ("soft",):
+            for dec in ("paper", "soft") if not (occluded or flip) else ("soft",):
                 cam, uv = res[dec]
                 groups = [("all test", np.ones(len(dogs), bool))]
-                if dec == "soft" and not occluded:
+                if dec == "soft" and not (occluded or flip):
                     groups += [(d, dogs == d) for d in sorted(set(dogs))]
                     groups += [(f"[{m}]", motions == m) for m in sorted(set(motions))]
                 for label, sel in groups:
                     t = metrics_3d(cam[sel], s.joints_cam[sel]) | metrics_2d(uv[sel], s.uv[sel], area[sel])
-                    rows.append((label, f"CNN {dec}" + (" occl." if occluded else ""), t))
+                    rows.append((label, f"CNN {dec}" + (" occl." if occluded else "") + (" +flip" if flip else ""), t))
             print(format_table(rows))
             print()
     if args.speed:

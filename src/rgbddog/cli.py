@@ -358,8 +358,10 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
               help="Weights (.safetensors or a training ckpt.pt); default: the shipped CPU model.")
 @click.option("--decoder", type=click.Choice(["soft", "paper"]), default="soft", show_default=True,
               help="soft: sub-pixel soft-argmax (measured better); paper: argmax + quarter-pixel offset.")
+@click.option("--flip/--no-flip", default=True, show_default=True,
+              help="Average with the mirrored crop (test-time augmentation, 2x the network time).")
 @click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
-def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, overlays):
+def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, overlays):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays.
 
     INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json) or one
@@ -375,7 +377,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, overlays):
     out = Path(out_dir)
     bar, update = _progress_bar("frames")
     with bar:
-        pred = predict_frames(model, cam, files, decoder, progress=update)
+        pred = predict_frames(model, cam, files, decoder, flip=flip, progress=update)
     write_joints3d(out / "joints3d.csv", pred.frames, pred.joints_cam, pred.score)
     write_joints2d(out / "joints2d.csv", pred.frames, pred.uv, pred.score, pred.mask_area)
     if overlays:

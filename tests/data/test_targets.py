@@ -90,3 +90,15 @@ def test_relative_coding_round_trip(frame):
     assert np.allclose(x[0, 1], crop_m & (crop_d > 0)) and np.abs(np.median(x[0, 0][crop_m])) < 1e-3
     with pytest.raises(InputError, match="no valid depth"):
         reference_depth(crop_d * 0, crop_m)
+
+
+def test_unflip_maps_undoes_a_mirrored_crop(frame):
+    import torch
+    from rgbddog.body.skeleton import MIRROR
+    from rgbddog.net.decode import unflip_maps
+    _, mask, joints_cam, uv = frame
+    j = normalise_joints(uv, joints_cam[:, 2], crop_transform(mask))
+    jm = j[MIRROR].copy()
+    jm[:, 0] = 255 - jm[:, 0]
+    back = unflip_maps(torch.from_numpy(heatmaps(jm)[None]))[0].numpy()
+    assert np.abs(back - heatmaps(j)).max() < 1e-5

@@ -21,8 +21,9 @@ map "ab" has coordinate a along columns and b along rows.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-from ..body.skeleton import NUM_JOINTS, SYMMETRIC_PAIRS
+from ..body.skeleton import MIRROR, NUM_JOINTS, SYMMETRIC_PAIRS
 
 # for axis x, y, z: the two planes that contain it and whether it is the plane's column (0) or row (1)
 _AXIS_PLANES = (((0, 0), (2, 0)), ((0, 1), (1, 0)), ((1, 1), (2, 1)))
@@ -120,6 +121,14 @@ def decode_paper(maps: np.ndarray, input_size: int, pair_px: float = 2.0) -> tup
 def decode_soft(maps: np.ndarray, input_size: int, radius: int = 2, pair_px: float = 2.0):
     """(B, 3J, H, W) maps -> (J3D in input pixels (B, J, 3), score (B, J)); local soft-argmax decoder."""
     return _decode(maps, input_size, soft=True, radius=radius, pair_px=pair_px)
+
+
+def unflip_maps(maps: torch.Tensor) -> torch.Tensor:
+    """Maps predicted for a left-right mirrored crop -> maps of the original crop: swap left and right
+    joints, and flip the columns of the xy and xz maps (x runs along their columns; yz has none)."""
+    B, _, H, W = maps.shape
+    m = maps.reshape(B, NUM_JOINTS, 3, H, W)[:, torch.as_tensor(MIRROR)]
+    return torch.stack([m[:, :, 0].flip(-1), m[:, :, 1], m[:, :, 2].flip(-1)], 2).reshape(B, -1, H, W)
 
 
 DECODERS = {"paper": decode_paper, "soft": decode_soft}

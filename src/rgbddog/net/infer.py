@@ -46,7 +46,8 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
 
 
 def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFile], decoder: str = "soft",
-                   batch: int = 16, device: str = "cpu", progress=None) -> Prediction:
+                   batch: int = 16, device: str = "cpu", flip: bool = True, progress=None) -> Prediction:
+    """flip: average with the mirrored crop's maps (test-time augmentation; see docs/network.md)."""
     if decoder not in DECODERS:
         raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
     decode = DECODERS[decoder]
@@ -58,7 +59,7 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFi
     def flush():
         if not pending:
             return
-        maps = predict_maps(model, np.stack([p[1] for p in pending]), device)
+        maps = predict_maps(model, np.stack([p[1] for p in pending]), device, flip=flip)
         j_in, score = decode(maps, cfg.input_size)
         for k, (frame, _, tf, ref, area) in enumerate(pending):
             jc, uv = denormalise_joints(j_in[k], tf, cam.fx, cam.fy, cam.cx, cam.cy,

@@ -32,7 +32,7 @@ from ..data.dataset import load_split
 from ..data.targets import CropTransform, denormalise_joints, depth_input, heatmaps, normalise_joints
 from ..errors import InputError
 from ..eval.metrics import metrics_3d
-from .decode import decode_soft
+from .decode import decode_soft, unflip_maps
 from .model import HourglassConfig, StackedHourglass, save_model, stacked_mse
 
 
@@ -160,12 +160,17 @@ def fast_bf16(device: str) -> bool:
 
 
 @torch.no_grad()
-def predict_maps(model: StackedHourglass, inputs: np.ndarray, device: str = "cpu", bf16: bool = True) -> np.ndarray:
-    """(B, C, S, S) inputs -> the last stack's maps (B, 129, S/4, S/4) float32."""
+def predict_maps(model: StackedHourglass, inputs: np.ndarray, device: str = "cpu", bf16: bool = True,
+                 flip: bool = False) -> np.ndarray:
+    """(B, C, S, S) inputs -> the last stack's maps (B, 129, S/4, S/4) float32.
+    flip: also run the mirrored crop and average (test-time augmentation, twice the time)."""
     model.eval()
     with torch.autocast(device.split(":")[0], dtype=torch.bfloat16, enabled=bf16 and fast_bf16(device)):
         x = torch.from_numpy(np.ascontiguousarray(inputs)).to(device, memory_format=torch.channels_last)
-        return model(x)[-1].float().cpu().numpy()
+        maps = model(x)[-1].float()
+        if flip:
+            maps = 0.5 * (maps + unflip_maps(model(x.flip(-1))[-1].float()))
+        return maps.cpu().numpy()
 
 
 def predict_joints(model: StackedHourglass, inputs: np.ndarray, device="cpu", batch: int = 64, decoder=decode_soft):
