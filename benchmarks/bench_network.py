@@ -52,12 +52,13 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--test-data", required=False)
     ap.add_argument("--model", default=str(DEFAULT_MODEL))
+    ap.add_argument("--every", type=int, default=1, help="use every k-th shard of the test data")
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--train-speed", action="store_true")
     args = ap.parse_args()
     model = load_model(args.model)
     if args.test_data:
-        arrays = load_split(args.test_data)
+        arrays = load_split(args.test_data, every=args.every)
         dogs, motions = arrays["dog"].astype(str), arrays["motion"].astype(str)
         print(f"test set: {len(dogs)} samples, dogs {sorted(set(dogs))}, motions {sorted(set(motions))}")
         for occluded, flip in ((False, False), (False, True), (True, False)):
