@@ -29,6 +29,8 @@ def occlude(inputs: np.ndarray, rng, side_frac=75 / 256) -> np.ndarray:
     side = int(round(side_frac * S))
     for k in range(len(x)):
         rows, cols = np.nonzero(x[k, -1] > 0)
+        if len(rows) == 0:
+            continue
         i = rng.integers(len(rows))
         r0, c0 = max(0, rows[i] - side // 2), max(0, cols[i] - side // 2)
         x[k, :, r0:r0 + side, c0:c0 + side] = 0.0

@@ -47,3 +47,17 @@ def test_augmentation_keeps_joints_on_the_image():
             # the lit pixel is joint 3 or (mirrored) its partner 9
             d = min(float(torch.dist(torch.stack([c, r]), ja[b, k, :2])) for k in (3, 9))
             assert d < 1.5, (b, d)
+
+
+def test_ddp_two_processes_on_cpu(tiny_data, tmp_path):
+    """torchrun with two CPU processes (gloo): the DDP path trains and rank 0 writes the model."""
+    import subprocess
+    import sys
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533",
+           "-m", "rgbddog.net.train", "--data", str(tiny_data), "--out", str(out), "--steps", "4",
+           "--batch-size", "2", "--eval-every", "4", "--val-every-kth-shard", "2", "--val-samples", "4",
+           "--threads", "1", "--device", "cpu"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert load_model(out / "model.safetensors") is not None and "val @ 4" in r.stderr

@@ -261,7 +261,12 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
     t0, last_ckpt, seen, t_rate = time.time(), time.time(), 0, time.time()
     loss_avg = None
     while step < cfg.steps:
-        if (cfg.minutes and (time.time() - t0) / 60 >= cfg.minutes) or (cfg.stop_at_step and step >= cfg.stop_at_step):
+        stop = (cfg.minutes and (time.time() - t0) / 60 >= cfg.minutes) or (cfg.stop_at_step and step >= cfg.stop_at_step)
+        if world > 1:           # every rank must stop at the same step, or the others hang in all-reduce
+            flag = torch.tensor([float(bool(stop))], device=device)
+            torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MAX)
+            stop = flag.item() > 0
+        if stop:
             break
         model.train()
         first = (step * world + rank) * cfg.batch_size
