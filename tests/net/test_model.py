@@ -16,10 +16,23 @@ def test_paper_configuration_shapes():
 def test_small_configuration_trains_one_step():
     cfg = HourglassConfig.cpu_small()
     net = StackedHourglass(cfg)
-    x = torch.randn(2, 1, cfg.input_size, cfg.input_size)
+    x = torch.randn(2, cfg.in_channels, cfg.input_size, cfg.input_size)
     target = torch.rand(2, 129, cfg.heatmap_size, cfg.heatmap_size)
     opt = torch.optim.RMSprop(net.parameters(), lr=2.5e-3)
     loss0 = stacked_mse(net(x), target)
     loss0.backward()
     opt.step()
     assert torch.isfinite(loss0) and net(x)[-1].shape == (2, 129, 32, 32)
+
+
+def test_save_and_load_round_trip(tmp_path):
+    import pytest
+    from rgbddog.errors import InputError
+    from rgbddog.net.model import load_model, save_model
+    net = StackedHourglass(HourglassConfig.cpu_small()).eval()
+    save_model(net, tmp_path / "m.safetensors", {"note": "test"})
+    back = load_model(tmp_path / "m.safetensors")
+    assert back.cfg == net.cfg and all(torch.equal(a, b) for a, b in zip(net.state_dict().values(),
+                                                                          back.state_dict().values()))
+    with pytest.raises(InputError, match="not found"):
+        load_model(tmp_path / "missing.safetensors")
