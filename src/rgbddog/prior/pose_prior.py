@@ -1,0 +1,147 @@
+"""The dog pose prior: the paper's 9-node H-GPLVM over ear-free joint rotations (supplementary Eq. 2).
+
+Leaves: tail, back-left leg, front-left leg, back-right leg, front-right leg, spine, head;
+a legs node over the four legs; the root over tail, legs, spine and head. Each leaf's
+data are the unit quaternions (w >= 0) of its joints, and for the front legs the
+shoulder translation, from `motion.poseset.prior_features`, normalised per column.
+
+`build_prior(quats, translations)` takes pose rows (already mirrored and de-duplicated
+by the caller, or not), subsamples to at most `max_poses`, fits the model, and returns
+a `PosePrior`; `reconstruct_training` gives the model's poses back for a sanity check.
+The fitting to predicted joints (Eq. 1) comes next (issue 6).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..body.skeleton import JOINT_NAMES
+from ..motion.poseset import PRIOR_JOINTS, PRIOR_TRANSLATIONS, prior_features
+from .gplvm import HGPLVM, Node
+
+PARTS = {
+    "tail": ("tailBase", "tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd"),
+    "leg_back_left": ("lLeg", "lLowerLeg", "lAnkle", "lFoot", "lToe"),
+    "leg_front_left": ("lShoulder", "lArm", "lForearm", "lWrist", "lHand", "lFinger"),
+    "leg_back_right": ("rLeg", "rLowerLeg", "rAnkle", "rFoot", "rToe"),
+    "leg_front_right": ("rShoulder", "rArm", "rForearm", "rWrist", "rHand", "rFinger"),
+    "spine": ("spine01", "spine02"),
+    "head": ("neck01", "neck02", "neck03", "neck04", "head", "nose"),
+}
+LEAF_DIM, LEGS_DIM, ROOT_DIM = 2, 3, 3
+
+
+def part_columns() -> dict[str, np.ndarray]:
+    """Columns of `prior_features` rows that belong to each leaf."""
+    cols = {}
+    n_rot = 4 * len(PRIOR_JOINTS)
+    for part, names in PARTS.items():
+        c = []
+        for name in names:
+            j = JOINT_NAMES.index(name)
+            if j in PRIOR_JOINTS:
+                k = PRIOR_JOINTS.index(j)
+                c += list(range(4 * k, 4 * k + 4))
+            if j in PRIOR_TRANSLATIONS:
+                k = PRIOR_TRANSLATIONS.index(j)
+                c += list(range(n_rot + 3 * k, n_rot + 3 * k + 3))
+        cols[part] = np.array(c)
+    return cols
+
+
+@dataclass
+class PosePrior:
+    model: HGPLVM
+    leaves: dict[str, Node]
+    mean: np.ndarray        # (D,) feature normalisation
+    std: np.ndarray
+    rows: np.ndarray        # (N, D) training rows (features, unnormalised)
+
+
+def build_prior(quats: np.ndarray, translations: np.ndarray, max_poses: int = 400, iters: int = 300,
+                seed: int = 0, progress=None) -> PosePrior:
+    """(F, 43, 4) rotations, (F, 43, 3) translations -> a fitted 9-node H-GPLVM."""
+    rows = prior_features(quats, translations)
+    rng = np.random.default_rng(seed)
+    if len(rows) > max_poses:
+        rows = rows[np.sort(rng.choice(len(rows), max_poses, replace=False))]
+    mean, std = rows.mean(0), rows.std(0) + 1e-3
+    root, leaves = _tree(rows, mean, std)
+    torch.manual_seed(seed)
+    model = HGPLVM(root)
+    model.fit(iters=iters, progress=progress)
+    return PosePrior(model, leaves, mean, std, rows)
+
+
+def _tree(rows, mean, std):
+    """The 9-node hierarchy over normalised rows -> (root node, {leaf name: node})."""
+    y = torch.from_numpy((rows - mean) / std).float()
+    leaves = {p: Node(p, LEAF_DIM, data=y[:, c]) for p, c in part_columns().items()}
+    legs = Node("legs", LEGS_DIM, children=[leaves[p] for p in PARTS if p.startswith("leg_")])
+    root = Node("root", ROOT_DIM, children=[leaves["tail"], legs, leaves["spine"], leaves["head"]])
+    return root, leaves
+
+
+_PARAMS = ("A", "log_len", "log_var", "log_noise")
+
+
+def save_prior(prior: PosePrior, path) -> None:
+    """npz (no pickle): training rows, normalisation, and every node's back-constraint and kernel."""
+    from ..io.files import atomic_savez
+    arrays = {"rows": prior.rows, "mean": prior.mean, "std": prior.std}
+    for node in prior.model._walk(prior.model.root):
+        for k in _PARAMS:
+            arrays[f"{node.name}.{k}"] = getattr(node, k).detach().numpy()
+        arrays[f"{node.name}.bc_len"] = np.array(node.bc_len)
+    atomic_savez(path, **arrays)
+
+
+def load_prior(path) -> PosePrior:
+    from ..errors import InputError
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            d = {k: f[k] for k in f.files}
+        root, leaves = _tree(d["rows"], d["mean"], d["std"])
+        model = HGPLVM(root)
+        for node in model._walk(root):
+            for k in _PARAMS:
+                setattr(node, k, torch.from_numpy(d[f"{node.name}.{k}"]))
+            node.bc_len = float(d[f"{node.name}.bc_len"])
+    except (OSError, KeyError, ValueError) as e:
+        raise InputError(f"pose prior '{path}' is missing, corrupt or not an rgbddog prior ({e.__class__.__name__})") from None
+    return PosePrior(model, leaves, d["mean"], d["std"], d["rows"])
+
+
+def reconstruct_training(prior: PosePrior) -> np.ndarray:
+    """The prior's own reading of its training poses: root latents -> legs and leaf latents -> features,
+    all by GP posterior means down the tree. -> (N, D) feature rows (unnormalised)."""
+    m = prior.model
+    lat = m.training_latents()
+    out = np.zeros_like(prior.rows)
+    cols = part_columns()
+
+    def down(node, x):
+        if not node.children:
+            out[:, cols[node.name]] = m.reconstruct(node, x).numpy()
+            return
+        y = m.reconstruct(node, x)
+        k = 0
+        for c in node.children:
+            down(c, y[:, k:k + c.latent_dim])
+            k += c.latent_dim
+    down(m.root, lat["root"])
+    return out * prior.std + prior.mean
+
+
+def features_to_pose(rows: np.ndarray, quats_ref: np.ndarray, translations_ref: np.ndarray):
+    """Feature rows (N, D) back to (N, 43, 4) unit quaternions and (N, 43, 3) translations; the joints the
+    prior does not model (root, ears) are taken from the reference arrays."""
+    q = np.array(quats_ref, dtype=np.float64, copy=True)
+    t = np.array(translations_ref, dtype=np.float64, copy=True)
+    n_rot = 4 * len(PRIOR_JOINTS)
+    qq = rows[:, :n_rot].reshape(len(rows), -1, 4)
+    q[:, list(PRIOR_JOINTS)] = qq / np.linalg.norm(qq, axis=-1, keepdims=True)
+    t[:, list(PRIOR_TRANSLATIONS)] = rows[:, n_rot:].reshape(len(rows), -1, 3)
+    return q, t
