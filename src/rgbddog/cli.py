@@ -422,6 +422,50 @@ def evaluate_cmd(pred_dir, gt_path, name, method):
     click.echo(f"wrote {pred_dir / 'metrics.json'}")
 
 
+# ------------------------------------------------------------------ prior
+
+@cli.group()
+def prior():
+    """Pose prior: the paper's hierarchical GPLVM over joint rotations."""
+
+
+@prior.command("train")
+@click.option("--motions", "motion_paths", multiple=True, type=click.Path(dir_okay=False), required=True,
+              help="BVH files (repeat the option), e.g. from 'motion import' and 'motion generate'.")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help=".npz to write.")
+@click.option("--max-poses", type=int, default=400, show_default=True, help="Subsample to this many poses.")
+@click.option("--iters", type=int, default=300, show_default=True)
+@click.option("--no-mirror", is_flag=True, help="Do not add the mirror image of every pose.")
+@click.option("--seed", type=int, default=0, show_default=True)
+def prior_train(motion_paths, out, max_poses, iters, no_mirror, seed):
+    """Fit the H-GPLVM pose prior to motions (mirrored, near-duplicates removed) and save it as npz."""
+    import time
+    import numpy as np
+    from .body.kinematics import forward_kinematics
+    from .io.bvh import read_bvh
+    from .prior.pose_prior import build_prior, features_to_pose, pose_rows_from_motions, reconstruct_training, save_prior
+    if not out.endswith(".npz"):
+        raise InputError(f"--out '{out}' must end in .npz")
+    if max_poses < 10 or iters < 1:
+        raise InputError("--max-poses must be >= 10 and --iters >= 1")
+    motions = [read_bvh(p) for p in motion_paths]
+    quats, trans = pose_rows_from_motions(motions, mirror=not no_mirror)
+    t0 = time.time()
+    bar = click.progressbar(length=iters, label="fitting H-GPLVM", file=sys.stderr)
+    with bar:
+        model = build_prior(quats, trans, max_poses, iters, seed, progress=lambda k, n, loss: bar.update(1))
+    rows = reconstruct_training(model)
+    save_prior(model, out)
+    # sanity: the training poses read back through the tree, as joints of the first motion's skeleton
+    n = len(rows)
+    q0, t0_ = np.tile([1.0, 0, 0, 0], (n, 43, 1)), np.zeros((n, 43, 3))
+    joints = [forward_kinematics(motions[0].offsets, *features_to_pose(r, q0, t0_)[:1], np.zeros((n, 3)),
+                                 features_to_pose(r, q0, t0_)[1])[0] for r in (model.rows, rows)]
+    err_mm = 1000 * float(np.linalg.norm(joints[1] - joints[0], axis=-1).mean())
+    click.echo(f"wrote {out}: {n} of {len(quats)} distinct poses, fitted in {time.time() - t0:.0f} s; "
+               f"training poses read back within {err_mm:.1f} mm (mean joint error)")
+
+
 def main(argv=None):
     """Entry point: click, with our input errors as one line and exit code 2."""
     try:

@@ -145,3 +145,16 @@ def features_to_pose(rows: np.ndarray, quats_ref: np.ndarray, translations_ref: 
     q[:, list(PRIOR_JOINTS)] = qq / np.linalg.norm(qq, axis=-1, keepdims=True)
     t[:, list(PRIOR_TRANSLATIONS)] = rows[:, n_rot:].reshape(len(rows), -1, 3)
     return q, t
+
+
+def pose_rows_from_motions(motions, mirror: bool = True, threshold: float = 0.1):
+    """Motions -> their poses (and mirror images), with the paper's near-duplicate rule applied per
+    motion -> ((P, 43, 4) quaternions, (P, 43, 3) translations)."""
+    from ..motion.poseset import mirror_motion, remove_near_duplicates
+    qs, ts = [], []
+    for m in motions:
+        for mm in ((m, mirror_motion(m)) if mirror else (m,)):
+            keep = remove_near_duplicates(mm.quats, threshold)
+            qs.append(mm.quats[keep])
+            ts.append(mm.translations[keep])
+    return np.concatenate(qs), np.concatenate(ts)
