@@ -19,7 +19,8 @@ from rgbddog.data.dataset import load_split
 from rgbddog.eval.metrics import format_table, metrics_2d, metrics_3d
 from rgbddog.net.decode import DECODERS
 from rgbddog.net.model import HourglassConfig, StackedHourglass, load_model, stacked_mse
-from rgbddog.net.train import predict_maps, prepare, to_camera
+from rgbddog.net.infer import predict_maps
+from rgbddog.net.train import prepare, to_camera
 
 
 def occlude(inputs: np.ndarray, rng, side_frac=75 / 256) -> np.ndarray:
@@ -78,7 +79,6 @@ def main():
             print(format_table(rows))
             print()
     if args.speed:
-        torch.set_num_threads(torch.get_num_threads())
         S = model.cfg.input_size
         for batch in (1, 16):
             x = np.random.default_rng(0).random((batch, model.cfg.in_channels, S, S)).astype(np.float32)

@@ -458,9 +458,11 @@ def prior_train(motion_paths, out, max_poses, iters, no_mirror, seed):
     save_prior(model, out)
     # sanity: the training poses read back through the tree, as joints of the first motion's skeleton
     n = len(rows)
-    q0, t0_ = np.tile([1.0, 0, 0, 0], (n, 43, 1)), np.zeros((n, 43, 3))
-    joints = [forward_kinematics(motions[0].offsets, *features_to_pose(r, q0, t0_)[:1], np.zeros((n, 3)),
-                                 features_to_pose(r, q0, t0_)[1])[0] for r in (model.rows, rows)]
+    identity, zeros = np.tile([1.0, 0, 0, 0], (n, 43, 1)), np.zeros((n, 43, 3))
+    joints = []
+    for r in (model.rows, rows):
+        q, t = features_to_pose(r, identity, zeros)
+        joints.append(forward_kinematics(motions[0].offsets, q, np.zeros((n, 3)), t)[0])
     err_mm = 1000 * float(np.linalg.norm(joints[1] - joints[0], axis=-1).mean())
     click.echo(f"wrote {out}: {n} of {len(quats)} distinct poses, fitted in {time.time() - t0:.0f} s; "
                f"training poses read back within {err_mm:.1f} mm (mean joint error)")

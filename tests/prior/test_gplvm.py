@@ -16,7 +16,7 @@ def test_two_leaf_hierarchy_learns_and_reconstructs(dogs):
     torch.manual_seed(0)
     hist = model.fit(iters=150)
     assert hist[-1] < hist[0] and np.isfinite(hist[-1])
-    lat = model.training_latents()
+    lat = {name: x for name, (_, x) in model.fitted().items()}
     rec = model.reconstruct(a, lat["front"])
     rel = float((rec - a.data).pow(2).mean() / a.data.pow(2).mean())
     assert rel < 0.1, rel

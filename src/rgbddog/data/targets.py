@@ -129,21 +129,23 @@ def reference_depth(depth_crop_m: np.ndarray, mask_crop: np.ndarray) -> float:
 
 
 def depth_input(depth_crop_m: np.ndarray, mask_crop: np.ndarray, coding: str = "relative",
-                offset_range_mm: float = OFFSET_RANGE_MM) -> np.ndarray:
+                offset_range_mm: float = OFFSET_RANGE_MM, ref_depth_m=None) -> np.ndarray:
     """(..., S, S) crop depth (m) and mask -> (..., C, S, S) float32 network input.
 
     "paper": one channel, depth / 8 m (0 where there is no dog or no reading).
     "relative": channel 0 = (depth - reference) / offset range, clipped to +-1, channel 1 = dog mask with a
-    valid reading; the reference is `reference_depth` (per crop, over the last two axes)."""
+    valid reading; the reference is `reference_depth` (per crop, over the last two axes).
+    `ref_depth_m` (scalar or (...,)): the reference when the caller has it already."""
     d = np.asarray(depth_crop_m, dtype=np.float32)
     valid = np.asarray(mask_crop, bool) & (d > 0)
     if coding == "paper":
         return (np.where(valid, d, 0.0) / (ROOT_RANGE_MM / 1000.0))[..., None, :, :].astype(np.float32)
     if coding != "relative":
         raise ValueError(f"unknown depth coding '{coding}'")
-    flat_d, flat_v = d.reshape(-1, d.shape[-2] * d.shape[-1]), valid.reshape(-1, d.shape[-2] * d.shape[-1])
-    ref = np.array([np.median(x[v]) if v.any() else 0.0 for x, v in zip(flat_d, flat_v)], np.float32)
-    ref = ref.reshape(d.shape[:-2] + (1, 1))
+    if ref_depth_m is None:
+        flat_d, flat_v = d.reshape(-1, d.shape[-2] * d.shape[-1]), valid.reshape(-1, d.shape[-2] * d.shape[-1])
+        ref_depth_m = np.array([np.median(x[v]) if v.any() else 0.0 for x, v in zip(flat_d, flat_v)])
+    ref = np.asarray(ref_depth_m, np.float32).reshape(d.shape[:-2] + (1, 1))
     rel = np.clip((d - ref) / (offset_range_mm / 1000.0), -1.0, 1.0)
     return np.stack([np.where(valid, rel, 0.0), valid.astype(np.float32)], -3).astype(np.float32)
 

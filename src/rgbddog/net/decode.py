@@ -31,7 +31,7 @@ SUPPRESS_PX = 2          # second mode: the highest peak outside a 5x5 window ar
 
 
 def _peaks(maps: np.ndarray, exclude: np.ndarray | None = None):
-    """(B, J, 3, H, W) -> argmax rows, cols, values (B, J, 3); `exclude` (same shape, bool) is ignored."""
+    """(B, J, 3, H, W) -> argmax rows, cols, values (B, J, 3), skipping pixels where `exclude` (bool) is True."""
     B, J, P, H, W = maps.shape
     m = maps if exclude is None else np.where(exclude, -np.inf, maps)
     flat = m.reshape(B, J, P, H * W)

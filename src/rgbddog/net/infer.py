@@ -11,17 +11,18 @@ pixels are full-image (u, v) with (0, 0) the centre of the top-left pixel.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import torch
 
-from ..data.targets import crop_image, crop_transform, denormalise_joints, depth_input, reference_depth
+from ..data.targets import CropTransform, crop_image, crop_transform, denormalise_joints, depth_input, reference_depth
 from ..errors import InputError
 from ..io.frames import FrameFile, read_depth_png, read_mask_png
 from ..io.segment import mask_from_depth
 from ..render.camera import Intrinsics
-from .decode import DECODERS
+from .decode import DECODERS, unflip_maps
 from .model import StackedHourglass
-from .train import predict_maps
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,45 @@ class Prediction:
     skipped: tuple              # ((frame, reason), ...)
 
 
+def fast_bf16(device: str) -> bool:
+    """Whether bf16 autocast pays on this device: CUDA with bf16, or a CPU with AMX / AVX512-BF16."""
+    if device.startswith("cuda"):
+        return torch.cuda.is_bf16_supported()
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return " amx_bf16" in flags or " avx512_bf16" in flags
+
+
+@torch.no_grad()
+def predict_maps(model: StackedHourglass, inputs: np.ndarray, device: str = "cpu", bf16: bool = True,
+                 flip: bool = False) -> np.ndarray:
+    """(B, C, S, S) inputs -> the last stack's maps (B, 129, S/4, S/4) float32.
+    flip: also run the mirrored crop and average (test-time augmentation, twice the time)."""
+    model.eval()
+    with torch.autocast(device.split(":")[0], dtype=torch.bfloat16, enabled=bf16 and fast_bf16(device)):
+        x = torch.from_numpy(np.ascontiguousarray(inputs)).to(device, memory_format=torch.channels_last)
+        maps = model(x)[-1].float()
+        if flip:
+            maps = 0.5 * (maps + unflip_maps(model(x.flip(-1))[-1].float()))
+        return maps.cpu().numpy()
+
+
+def joints_to_camera(joints_in: np.ndarray, crop: np.ndarray, ref_depth: np.ndarray, intrinsics: np.ndarray, cfg):
+    """Decoded (B, 43, 3) input-pixel joints, their crops (B, 3: a, bx, by), reference depths (B,) and
+    intrinsics (B, 4: fx fy cx cy) -> (camera joints (B, 43, 3) m, full-image pixels (B, 43, 2))."""
+    cams, uvs = [], []
+    for k in range(len(joints_in)):
+        fx, fy, cx, cy = intrinsics[k]
+        c, uv = denormalise_joints(joints_in[k], CropTransform(*crop[k], cfg.input_size), fx, fy, cx, cy,
+                                   offset_range_mm=cfg.offset_range_mm,
+                                   ref_depth_m=ref_depth[k] if cfg.depth_coding == "relative" else None)
+        cams.append(c)
+        uvs.append(uv)
+    return np.stack(cams), np.stack(uvs)
+
+
 def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass):
     """One full frame -> (network input (C, S, S), crop transform, reference depth)."""
     S = model.cfg.input_size
@@ -41,7 +81,7 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
     crop_d = crop_image(depth_m, mask, tf)
     crop_m = crop_image(mask.astype(float), mask, tf) > 0
     ref = reference_depth(crop_d, crop_m)
-    x = depth_input(crop_d, crop_m, model.cfg.depth_coding, model.cfg.offset_range_mm)
+    x = depth_input(crop_d, crop_m, model.cfg.depth_coding, model.cfg.offset_range_mm, ref_depth_m=ref)
     return x, tf, ref
 
 
@@ -61,12 +101,14 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFi
             return
         maps = predict_maps(model, np.stack([p[1] for p in pending]), device, flip=flip)
         j_in, score = decode(maps, cfg.input_size)
-        for k, (frame, _, tf, ref, area) in enumerate(pending):
-            jc, uv = denormalise_joints(j_in[k], tf, cam.fx, cam.fy, cam.cx, cam.cy,
-                                        offset_range_mm=cfg.offset_range_mm,
-                                        ref_depth_m=ref if cfg.depth_coding == "relative" else None)
-            for key, val in (("frames", frame), ("joints_cam", jc), ("uv", uv), ("score", score[k]), ("mask_area", area)):
-                out[key].append(val)
+        crops = np.array([[p[2].a, p[2].bx, p[2].by] for p in pending])
+        jc, uv = joints_to_camera(j_in, crops, np.array([p[3] for p in pending]),
+                                  np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(pending), 1)), cfg)
+        out["frames"] += [p[0] for p in pending]
+        out["mask_area"] += [p[4] for p in pending]
+        out["joints_cam"] += list(jc)
+        out["uv"] += list(uv)
+        out["score"] += list(score)
         pending.clear()
 
     for n, f in enumerate(files):

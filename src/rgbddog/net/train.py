@@ -29,10 +29,11 @@ import torch.nn.functional as F
 
 from ..body.skeleton import MIRROR
 from ..data.dataset import load_split
-from ..data.targets import CropTransform, denormalise_joints, depth_input, heatmaps, normalise_joints
+from ..data.targets import CropTransform, depth_input, heatmaps, normalise_joints, reference_depth
 from ..errors import InputError
 from ..eval.metrics import metrics_3d
-from .decode import decode_soft, unflip_maps
+from .decode import decode_soft
+from .infer import fast_bf16, joints_to_camera, predict_maps
 from .model import HourglassConfig, StackedHourglass, save_model, stacked_mse
 
 
@@ -81,14 +82,13 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
         raise InputError(f"dataset crops are {S}x{S} but the model takes {mcfg.input_size}: "
                          "set crop_size in the dataset config to the model's input_size")
     depth_m = arrays["depth"].astype(np.float32) / 1000.0
-    inputs = depth_input(depth_m, arrays["mask"], mcfg.depth_coding, mcfg.offset_range_mm)
     n = len(depth_m)
+    ref = np.array([reference_depth(depth_m[i], arrays["mask"][i]) if (arrays["mask"][i] & (depth_m[i] > 0)).any()
+                    else arrays["joints_cam"][i, 0, 2] for i in range(n)])
+    inputs = depth_input(depth_m, arrays["mask"], mcfg.depth_coding, mcfg.offset_range_mm, ref_depth_m=ref)
     joints_in = np.empty((n, 43, 3), np.float32)
-    ref = np.zeros(n)
     for i in range(n):
         tf = CropTransform(*arrays["crop"][i], S)
-        valid = arrays["mask"][i] & (depth_m[i] > 0)
-        ref[i] = np.median(depth_m[i][valid]) if valid.any() else arrays["joints_cam"][i, 0, 2]
         joints_in[i] = normalise_joints(arrays["uv"][i], arrays["joints_cam"][i, :, 2], tf,
                                         offset_range_mm=mcfg.offset_range_mm,
                                         ref_depth_m=ref[i] if mcfg.depth_coding == "relative" else None)
@@ -97,15 +97,7 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
 
 def to_camera(joints_in: np.ndarray, s: Samples, idx: np.ndarray, mcfg: HourglassConfig):
     """Decoded (B, 43, 3) input-pixel joints of samples idx -> (camera joints (B, 43, 3) m, pixels (B, 43, 2))."""
-    cams, uvs = [], []
-    for k, i in enumerate(idx):
-        tf = CropTransform(*s.crop[i], mcfg.input_size)
-        fx, fy, cx, cy = s.intrinsics[i]
-        c, uv = denormalise_joints(joints_in[k], tf, fx, fy, cx, cy, offset_range_mm=mcfg.offset_range_mm,
-                                   ref_depth_m=s.ref_depth[i] if mcfg.depth_coding == "relative" else None)
-        cams.append(c)
-        uvs.append(uv)
-    return np.stack(cams), np.stack(uvs)
+    return joints_to_camera(joints_in, s.crop[idx], s.ref_depth[idx], s.intrinsics[idx], mcfg)
 
 
 def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
@@ -147,31 +139,6 @@ def target_maps(joints_in: np.ndarray, mcfg: HourglassConfig) -> torch.Tensor:
 
 
 # ---------------------------------------------------------------- evaluation
-
-def fast_bf16(device: str) -> bool:
-    """Whether bf16 autocast pays on this device: CUDA with bf16, or a CPU with AMX / AVX512-BF16."""
-    if device.startswith("cuda"):
-        return torch.cuda.is_bf16_supported()
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return " amx_bf16" in flags or " avx512_bf16" in flags
-
-
-@torch.no_grad()
-def predict_maps(model: StackedHourglass, inputs: np.ndarray, device: str = "cpu", bf16: bool = True,
-                 flip: bool = False) -> np.ndarray:
-    """(B, C, S, S) inputs -> the last stack's maps (B, 129, S/4, S/4) float32.
-    flip: also run the mirrored crop and average (test-time augmentation, twice the time)."""
-    model.eval()
-    with torch.autocast(device.split(":")[0], dtype=torch.bfloat16, enabled=bf16 and fast_bf16(device)):
-        x = torch.from_numpy(np.ascontiguousarray(inputs)).to(device, memory_format=torch.channels_last)
-        maps = model(x)[-1].float()
-        if flip:
-            maps = 0.5 * (maps + unflip_maps(model(x.flip(-1))[-1].float()))
-        return maps.cpu().numpy()
-
 
 def predict_joints(model: StackedHourglass, inputs: np.ndarray, device="cpu", batch: int = 64, decoder=decode_soft):
     """(N, C, S, S) inputs -> decoded input-pixel joints (N, 43, 3) and scores (N, 43)."""

@@ -74,30 +74,26 @@ class HGPLVM:
         for c in node.children:
             yield from self._walk(c)
 
-    def _forward(self, node: Node):
-        """-> (latents of node (N, q), NLL of its subtree)."""
-        if node.children:
-            parts = [self._forward(c) for c in node.children]
-            y = torch.cat([p[0] for p in parts], 1)
-            nll = sum(p[1] for p in parts)
-        else:
-            y, nll = node.data, 0.0
+    def _propagate(self, node: Node, out: dict, init: bool = False) -> torch.Tensor:
+        """Latents of node (N, q), its children's first; out[name] = (data, latents) for every node.
+        init: also initialise each node from its data on the way up."""
+        y = torch.cat([self._propagate(c, out, init) for c in node.children], 1) if node.children else node.data
+        if init:
+            node.init(y.detach())
         x = node.latents(y)
-        return x, nll + gp_nll(x, y, node.kernel(x))
+        out[node.name] = (y, x)
+        return x
 
     def init(self):
-        def init_node(node):
-            if node.children:
-                y = torch.cat([init_node(c) for c in node.children], 1).detach()
-            else:
-                y = node.data
-            node.init(y)
-            return node.latents(y).detach()
-        init_node(self.root)
+        with torch.no_grad():
+            self._propagate(self.root, {}, init=True)
 
     def loss(self) -> torch.Tensor:
-        x, nll = self._forward(self.root)
-        return nll + 0.5 * (x ** 2).sum()
+        out = {}
+        x_root = self._propagate(self.root, out)
+        nodes = {n.name: n for n in self._walk(self.root)}
+        nll = sum(gp_nll(x, y, nodes[name].kernel(x)) for name, (y, x) in out.items())
+        return nll + 0.5 * (x_root ** 2).sum()
 
     def fit(self, iters: int = 300, lr: float = 0.02, progress=None) -> list[float]:
         self.init()
@@ -115,25 +111,16 @@ class HGPLVM:
         return history
 
     @torch.no_grad()
-    def training_latents(self) -> dict[str, torch.Tensor]:
-        """Every node's latent points (N, q) at the fitted parameters."""
+    def fitted(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Every node's (data (N, D), latent points (N, q)) at the fitted parameters."""
         out = {}
-
-        def rec(node):
-            if node.children:
-                y = torch.cat([rec(c) for c in node.children], 1)
-            else:
-                y = node.data
-            out[node.name] = node.latents(y)
-            node._y_fit = y
-            return out[node.name]
-        rec(self.root)
+        self._propagate(self.root, out)
         return out
 
     @torch.no_grad()
-    def reconstruct(self, node: Node, x_star: torch.Tensor) -> torch.Tensor:
-        """GP posterior mean of the node's data at latent points x_star (M, q) -> (M, D)."""
-        lat = self.training_latents()[node.name]
-        K = node.kernel(lat)
+    def reconstruct(self, node: Node, x_star: torch.Tensor, fitted: dict | None = None) -> torch.Tensor:
+        """GP posterior mean of the node's data at latent points x_star (M, q) -> (M, D).
+        Pass `fitted()` when reconstructing several nodes, to compute it once."""
+        y, lat = (fitted or self.fitted())[node.name]
         k = rbf(x_star, lat, node.log_len, node.log_var)
-        return k @ torch.linalg.solve(K, node._y_fit)
+        return k @ torch.linalg.solve(node.kernel(lat), y)

@@ -118,20 +118,20 @@ def reconstruct_training(prior: PosePrior) -> np.ndarray:
     """The prior's own reading of its training poses: root latents -> legs and leaf latents -> features,
     all by GP posterior means down the tree. -> (N, D) feature rows (unnormalised)."""
     m = prior.model
-    lat = m.training_latents()
+    fitted = m.fitted()
     out = np.zeros_like(prior.rows)
     cols = part_columns()
 
     def down(node, x):
         if not node.children:
-            out[:, cols[node.name]] = m.reconstruct(node, x).numpy()
+            out[:, cols[node.name]] = m.reconstruct(node, x, fitted).numpy()
             return
-        y = m.reconstruct(node, x)
+        y = m.reconstruct(node, x, fitted)
         k = 0
         for c in node.children:
             down(c, y[:, k:k + c.latent_dim])
             k += c.latent_dim
-    down(m.root, lat["root"])
+    down(m.root, fitted["root"][1])
     return out * prior.std + prior.mean
 
 

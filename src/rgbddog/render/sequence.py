@@ -18,6 +18,7 @@ from ..body.kinematics import forward_kinematics, linear_blend_skinning
 from ..errors import InputError
 from ..io.bvh import Motion
 from ..io.files import atomic_write, atomic_write_text
+from ..io.joints_csv import GT_FIELDS, GT_PREFIX, header
 from .camera import Intrinsics, intrinsics_dict, project
 from .noise import apply_kinect_v2
 from .scene import render_depth
@@ -60,7 +61,6 @@ def parse_frames(spec: str | None, num_frames: int) -> range:
 
 
 def gt_header() -> list[str]:
-    from ..io.joints_csv import GT_PREFIX, GT_FIELDS, header
     return header(GT_PREFIX, GT_FIELDS)
 
 
