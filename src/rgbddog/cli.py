@@ -92,7 +92,8 @@ def shape_model():
 @click.option("--random", "n_random", type=int, default=0, show_default=True,
               help="Random dogs to add to the breed presets.")
 @click.option("--seed", type=int, default=0, show_default=True, help="First seed of the random dogs.")
-def shape_model_build(out, n_random, seed):
+@click.option("--exclude", multiple=True, help="A preset to leave out (repeat), e.g. the test split's dogs.")
+def shape_model_build(out, n_random, seed, exclude):
     """Build the model from every breed preset (plus random dogs)."""
     from .body.dog import make_dog
     from .body.params import PRESET_NAMES, preset, random_params
@@ -101,7 +102,10 @@ def shape_model_build(out, n_random, seed):
         raise InputError(f"--out '{out}' must end in .npz")
     if n_random < 0:
         raise InputError("--random must be 0 or more")
-    specs = [preset(n) for n in PRESET_NAMES] + [random_params(seed + i) for i in range(n_random)]
+    unknown = set(exclude) - set(PRESET_NAMES)
+    if unknown:
+        raise InputError(f"--exclude: unknown preset(s) {', '.join(sorted(unknown))}; see 'rgbddog dog list'")
+    specs = [preset(n) for n in PRESET_NAMES if n not in exclude] + [random_params(seed + i) for i in range(n_random)]
     dogs = []
     with click.progressbar(specs, label="building dogs", file=sys.stderr) as items:
         for p in items:
@@ -322,9 +326,12 @@ def dataset_show(data_dir, index, out):
 
 # ------------------------------------------------------------------ network
 
-# the shipped CPU model (models/ in a source checkout); RGBDDOG_MODEL overrides it
-DEFAULT_MODEL = Path(os.environ.get("RGBDDOG_MODEL", Path(__file__).resolve().parents[2] / "models" /
-                                    "rgbddog_cpu_small.safetensors"))
+# the shipped models (models/ in a source checkout); RGBDDOG_MODEL, _PRIOR, _SHAPE_MODEL override them
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+DEFAULT_MODEL = Path(os.environ.get("RGBDDOG_MODEL", MODELS_DIR / "rgbddog_cpu_small.safetensors"))
+DEFAULT_PRIOR = Path(os.environ.get("RGBDDOG_PRIOR", MODELS_DIR / "rgbddog_prior.npz"))
+DEFAULT_SHAPE_MODEL = Path(os.environ.get("RGBDDOG_SHAPE_MODEL", MODELS_DIR / "rgbddog_shape_model.npz"))
+DEFAULT_REFINE = "prior"        # the best measured refinement (docs/prior.md)
 
 
 @cli.command("train")
@@ -360,38 +367,99 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
               help="soft: sub-pixel soft-argmax (measured better); paper: argmax + quarter-pixel offset.")
 @click.option("--flip/--no-flip", default=True, show_default=True,
               help="Average with the mirrored crop (test-time augmentation, 2x the network time).")
+@click.option("--refine", "refine_mode", type=click.Choice(["none", "prior", "prior+mesh"]), default=DEFAULT_REFINE,
+              show_default=True, help="prior: fit the H-GPLVM pose prior to the network's joints; prior+mesh: also "
+              "align the dog's mesh to the depth points (see docs/prior.md for the measured choice).")
+@click.option("--shape", default="estimate", show_default=True,
+              help="The dog's shape for --refine: 'estimate' (from the predicted bone lengths), a preset or a params JSON.")
+@click.option("--prior", "prior_path", type=click.Path(dir_okay=False), default=None, help="Pose prior npz (default: shipped).")
+@click.option("--warm-start/--no-warm-start", default=False, show_default=True,
+              help="Fit frames in order, each from the previous one (else all frames independently, batched).")
+@click.option("--temporal", type=float, default=0.0, show_default=True,
+              help="Weight of the temporal smoothness term (with --warm-start).")
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate written to skeleton.bvh.")
+@click.option("--meshes/--no-meshes", default=True, show_default=True, help="With --refine: write meshes/NNNNNN.obj.")
 @click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
-def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, overlays):
-    """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays.
+def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refine_mode, shape, prior_path, warm_start,
+                temporal, fps, meshes, overlays):
+    """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
+    with --refine also the fitted skeleton.bvh, meshes/ and shape.json.
 
     INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json) or one
     16-bit depth PNG with --intrinsics. Without masks the dog is found from the depth (floor removal)."""
+    import numpy as np
     from .io.files import atomic_write, atomic_write_text
-    from .io.frames import list_frames, read_depth_png
+    from .io.frames import list_frames, read_depth_png, read_mask_png
     from .io.joints_csv import write_joints2d, write_joints3d
+    from .io.segment import mask_from_depth
     from .net.infer import predict_frames
     from .net.model import load_model
+    from .render.camera import project
     from .viz.overlay import overlay_png
+    if fps <= 0 or temporal < 0:
+        raise InputError("--fps must be > 0 and --temporal >= 0")
     cam, files = list_frames(input_path, intrinsics)
     model = load_model(model_path or DEFAULT_MODEL)
+    prior = None
+    if refine_mode != "none":                      # fail on a bad prior or shape before the long work
+        from .prior.pose_prior import load_prior
+        prior = load_prior(prior_path or DEFAULT_PRIOR)
+        if shape != "estimate":
+            from .body.params import load_params
+            load_params(shape)
     out = Path(out_dir)
     bar, update = _progress_bar("frames")
     with bar:
         pred = predict_frames(model, cam, files, decoder, flip=flip, progress=update)
-    write_joints3d(out / "joints3d.csv", pred.frames, pred.joints_cam, pred.score)
-    write_joints2d(out / "joints2d.csv", pred.frames, pred.uv, pred.score, pred.mask_area)
+    joints, uv, extra = pred.joints_cam, pred.uv, None
+    if refine_mode != "none":
+        from dataclasses import replace
+        from .refine.fit import FitConfig
+        from .refine.mesh_align import depth_cloud
+        from .refine.sequence import choose_dog, refine, write_meshes, write_skeleton_bvh
+        dog, coeffs = choose_dog(shape, pred.joints_cam, DEFAULT_SHAPE_MODEL)
+        K = (cam.fx, cam.fy, cam.cx, cam.cy)
+        clouds = None
+        if refine_mode == "prior+mesh":
+            by_frame = {f.frame: f for f in files}
+            clouds = []
+            for fr in pred.frames:
+                d = read_depth_png(by_frame[fr].depth)
+                m = read_mask_png(by_frame[fr].mask, d.shape) if by_frame[fr].mask else mask_from_depth(d, *K)
+                clouds.append(depth_cloud(d, m, K))
+        cfg = replace(FitConfig(), warm_start=warm_start, temporal=temporal)
+        bar, update = _progress_bar(f"fitting ({refine_mode})")
+        with bar:
+            fit = refine(pred.joints_cam, pred.uv, K, dog, prior, refine_mode, clouds, cfg, progress=update)
+        write_joints3d(out / "joints3d_network.csv", pred.frames, pred.joints_cam, pred.score)
+        joints = np.where(fit.flagged[:, None, None], pred.joints_cam, fit.joints_cam)
+        uv = np.where(fit.flagged[:, None, None], pred.uv, project(joints, cam))
+        extra = {"fit_loss": fit.loss, "flagged": fit.flagged.astype(int)}
+        write_skeleton_bvh(out / "skeleton.bvh", dog, fit, 1.0 / fps)
+        n_mesh = write_meshes(out / "meshes", dog, fit, pred.frames) if meshes else 0
+        atomic_write_text(out / "shape.json", json.dumps({
+            "shape": shape, "coefficients": None if coeffs is None else [float(c) for c in coeffs],
+            "bone_lengths_m": [float(b) for b in dog.bone_lengths]}, indent=1) + "\n")
+        for fr in pred.frames[fit.flagged]:
+            click.echo(f"frame {fr}: prediction unusable (NaN or collapsed joints), not refined; flagged in joints3d.csv",
+                       err=True)
+    write_joints3d(out / "joints3d.csv", pred.frames, joints, pred.score, extra)
+    write_joints2d(out / "joints2d.csv", pred.frames, uv, pred.score, pred.mask_area)
     if overlays:
         by_frame = {f.frame: f for f in files}
         for k, fr in enumerate(pred.frames):
-            png = overlay_png(read_depth_png(by_frame[fr].depth), pred.uv[k])
+            png = overlay_png(read_depth_png(by_frame[fr].depth), uv[k])
             atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: fh.write(png))
     if pred.skipped:
         atomic_write_text(out / "skipped.csv", "frame,reason\n" + "".join(
             f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in pred.skipped))
         for fr, r in pred.skipped:
             click.echo(f"skipped frame {fr}: {r}", err=True)
-    click.echo(f"wrote {out}/joints3d.csv, joints2d.csv{', overlays/' if overlays else ''} for {len(pred.frames)} "
-               f"frames{f' ({len(pred.skipped)} skipped, see skipped.csv)' if pred.skipped else ''}")
+    written = ["joints3d.csv", "joints2d.csv"] + (["overlays/"] if overlays else [])
+    if refine_mode != "none":
+        written += ["joints3d_network.csv", "skeleton.bvh", "shape.json"] + ([f"meshes/ ({n_mesh} OBJ)"] if meshes else [])
+    click.echo(f"wrote {out}/{', '.join(written)} for {len(pred.frames)} frames"
+               f"{f' ({len(pred.skipped)} skipped, see skipped.csv)' if pred.skipped else ''}")
 
 
 @cli.command("evaluate")

@@ -83,20 +83,30 @@ def forward_kinematics_torch(offsets, quats, root_pos, translations=None, parent
     return forward_kinematics_matrices_torch(offsets, quat_to_matrix_torch(quats), root_pos, translations, parents)
 
 
+def tree_levels(parents: np.ndarray = PARENTS) -> tuple[np.ndarray, ...]:
+    """Joints grouped by depth in the tree (level 1 = the root's children, ...): one FK step per level."""
+    depth = np.zeros(len(parents), dtype=np.int64)
+    for j in range(1, len(parents)):
+        depth[j] = depth[parents[j]] + 1
+    return tuple(np.flatnonzero(depth == d) for d in range(1, depth.max() + 1))
+
+
 def forward_kinematics_matrices_torch(offsets, rot_local, root_pos, translations=None, parents=PARENTS):
-    """Torch FK from local rotation matrices rot_local (B, J, 3, 3); returns (joints, transforms)."""
+    """Torch FK from local rotation matrices rot_local (B, J, 3, 3); returns (joints, transforms).
+
+    All joints of one tree level are placed in one batched step (10 steps for the dog, not 42)."""
     B, J = rot_local.shape[:2]
     local_t = offsets.to(rot_local).expand(B, J, 3)
     if translations is not None:
         local_t = local_t + translations
-    rots = [rot_local[:, 0]]
-    poss = [root_pos.to(rot_local).expand(B, 3)]
-    for j in range(1, J):
-        p = int(parents[j])
-        poss.append(poss[p] + (rots[p] @ local_t[:, j, :, None])[..., 0])
-        rots.append(rots[p] @ rot_local[:, j])
-    rot = torch.stack(rots, 1)
-    pos = torch.stack(poss, 1)
+    rot = torch.zeros_like(rot_local).index_copy(1, torch.tensor([0]), rot_local[:, :1])
+    pos = torch.zeros(B, J, 3, dtype=rot_local.dtype, device=rot_local.device)
+    pos = pos.index_copy(1, torch.tensor([0]), root_pos.to(rot_local).expand(B, 3)[:, None])
+    for idx in tree_levels(np.asarray(parents)):
+        i, p = torch.from_numpy(idx), torch.from_numpy(np.asarray(parents)[idx])
+        rp = rot[:, p]
+        pos = pos.index_copy(1, i, pos[:, p] + (rp @ local_t[:, i, :, None])[..., 0])
+        rot = rot.index_copy(1, i, rp @ rot_local[:, i])
     top = torch.cat([rot, pos[..., None]], -1)
     bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=rot.dtype, device=rot.device).expand(B, J, 1, 4)
     return pos, torch.cat([top, bottom], -2)

@@ -290,17 +290,17 @@ def load_sample(out_dir: Path, index: int) -> dict:
 def load_split(out_dir: Path, split: str | None = None, every: int = 1, offset: int = 0) -> dict[str, np.ndarray]:
     """Every finished shard of a dataset (optionally one split, every k-th shard) as arrays in memory:
     depth (N, S, S) uint16 mm, mask (N, S, S) bool, crop (N, 3), joints_cam (N, 43, 3) m, uv (N, 43, 2),
-    intrinsics (N, 4) fx fy cx cy, frame (N,), shard (N,) numbers, dog (N,) and motion (N,) names."""
+    intrinsics (N, 4) fx fy cx cy, frame (N,), camera (N,), shard (N,) numbers, dog (N,) and motion (N,) names."""
     import h5py
     paths = [p for p in sorted(Path(out_dir).glob("shard_*.h5")) if shard_ok(p)][offset::every]
-    parts = {k: [] for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame", "intrinsics", "shard", "dog",
-                             "motion")}
+    parts = {k: [] for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame", "camera", "intrinsics", "shard",
+                             "dog", "motion")}
     for path in paths:
         with h5py.File(path, "r") as h:
             n = int(h.attrs["samples"])
             if n == 0 or (split and h.attrs["split"] != split):
                 continue
-            for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame"):
+            for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame", "camera"):
                 parts[k].append(h[k][:])
             cam = json.loads(h.attrs["intrinsics"])
             parts["intrinsics"].append(np.tile([cam["fx"], cam["fy"], cam["cx"], cam["cy"]], (n, 1)))

@@ -72,10 +72,10 @@ def metrics_2d(pred_uv: np.ndarray, gt_uv: np.ndarray, mask_area: np.ndarray) ->
 def format_table(rows: list[tuple[str, str, dict[str, dict[str, float]]]]) -> str:
     """Paper layout: one block per (dog, method), one line per metric, columns All Head Body Tail.
     rows: (dog, method, metric -> group -> value)."""
-    head = f"{'dog':16s} {'method':14s} {'metric':9s}" + "".join(f"{g:>8s}" for g in GROUPS)
+    head = f"{'dog':16s} {'method':22s} {'metric':9s}" + "".join(f"{g:>8s}" for g in GROUPS)
     lines = [head, "-" * len(head)]
     for dog, method, table in rows:
         for k, (metric, by_group) in enumerate(table.items()):
-            lead = f"{dog:16s} {method:14s}" if k == 0 else " " * 31
+            lead = f"{dog:16s} {method:22s}" if k == 0 else " " * 39
             lines.append(f"{lead} {metric:9s}" + "".join(f"{by_group[g]:8.3f}" for g in GROUPS))
     return "\n".join(lines)

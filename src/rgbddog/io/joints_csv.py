@@ -22,11 +22,13 @@ def header(prefix: list[str], fields: tuple[str, ...]) -> list[str]:
     return prefix + [f"{n}_{f}" for n in JOINT_NAMES for f in fields]
 
 
-def write_joints3d(path: Path, frames, joints_cam, score) -> None:
-    rows = [",".join(header(["frame"], ("x", "y", "z", "score")))]
-    for f, j, s in zip(frames, joints_cam, score):
+def write_joints3d(path: Path, frames, joints_cam, score, extra: dict[str, np.ndarray] | None = None) -> None:
+    """extra: per-frame columns appended after the joints (e.g. fit_loss, flagged)."""
+    extra = extra or {}
+    rows = [",".join(header(["frame"], ("x", "y", "z", "score")) + list(extra))]
+    for k, (f, j, s) in enumerate(zip(frames, joints_cam, score)):
         vals = np.concatenate([j, s[:, None]], 1).reshape(-1)
-        rows.append(f"{int(f)}," + ",".join(f"{v:.5f}" for v in vals))
+        rows.append(f"{int(f)}," + ",".join(f"{v:.5f}" for v in vals) + "".join(f",{c[k]:.6g}" for c in extra.values()))
     atomic_write_text(path, "\n".join(rows) + "\n")
 
 
@@ -39,13 +41,15 @@ def write_joints2d(path: Path, frames, uv, score, mask_area) -> None:
 
 
 def read_table(path: Path, prefix: list[str], fields: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """A joints CSV -> {'frame': (F,), <prefix col>: (F,), <field>: (F, 43)} after checking the header."""
+    """A joints CSV -> {'frame': (F,), <prefix col>: (F,), <field>: (F, 43), <extra col>: (F,)} after checking
+    the header (columns after the joints, e.g. fit_loss, are returned by name)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"'{path}' not found")
     lines = path.read_text().splitlines()
     want = header(prefix, fields)
-    if not lines or lines[0].split(",") != want:
+    cols = lines[0].split(",") if lines else []
+    if cols[:len(want)] != want:
         raise InputError(f"'{path}' does not have the expected header ({','.join(want[:4])},...)")
     try:
         data = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:] if ln.strip()], ndmin=2)
@@ -53,10 +57,10 @@ def read_table(path: Path, prefix: list[str], fields: tuple[str, ...]) -> dict[s
         raise InputError(f"'{path}' has a non-numeric value") from None
     if data.size == 0:
         raise InputError(f"'{path}' has no rows")
-    if data.shape[1] != len(want):
-        raise InputError(f"'{path}': rows have {data.shape[1]} values, the header {len(want)}")
-    out = {c: data[:, i] for i, c in enumerate(prefix)}
-    per = data[:, len(prefix):].reshape(len(data), NUM_JOINTS, len(fields))
+    if data.shape[1] != len(cols):
+        raise InputError(f"'{path}': rows have {data.shape[1]} values, the header {len(cols)}")
+    out = {c: data[:, i] for i, c in enumerate(prefix)} | {c: data[:, len(want) + i] for i, c in enumerate(cols[len(want):])}
+    per = data[:, len(prefix):len(want)].reshape(len(data), NUM_JOINTS, len(fields))
     for k, f in enumerate(fields):
         out[f] = per[:, :, k]
     return out

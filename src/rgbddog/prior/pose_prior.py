@@ -8,7 +8,8 @@ shoulder translation, from `motion.poseset.prior_features`, normalised per colum
 `build_prior(quats, translations)` takes pose rows (already mirrored and de-duplicated
 by the caller, or not), subsamples to at most `max_poses`, fits the model, and returns
 a `PosePrior`; `reconstruct_training` gives the model's poses back for a sanity check.
-The fitting to predicted joints (Eq. 1) comes next (issue 6).
+`PriorDecoder` is the differentiable map latents -> local rotations that the fit to
+predicted joints (`rgbddog.refine.fit`, paper Eq. 1) optimises through.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import torch
 
 from ..body.skeleton import JOINT_NAMES
 from ..motion.poseset import PRIOR_JOINTS, PRIOR_TRANSLATIONS, prior_features
-from .gplvm import HGPLVM, Node
+from .gplvm import HGPLVM, Node, rbf
 
 PARTS = {
     "tail": ("tailBase", "tail1", "tail2", "tail3", "tail4", "tail5", "tail6", "tailEnd"),
@@ -158,3 +159,51 @@ def pose_rows_from_motions(motions, mirror: bool = True, threshold: float = 0.1)
             qs.append(mm.quats[keep])
             ts.append(mm.translations[keep])
     return np.concatenate(qs), np.concatenate(ts)
+
+
+class PriorDecoder:
+    """Differentiable GP posterior means of a fitted prior, for optimising poses through it.
+
+    Every node's mean is k(x*, X) @ alpha with alpha = K(X)^-1 Y precomputed, so decoding is a few
+    small matmuls. Latent shapes: root (B, 3), legs (B, 3), each leaf (B, 2).
+    """
+
+    def __init__(self, prior: PosePrior):
+        m = prior.model
+        fitted = m.fitted()
+        self.nodes = {n.name: n for n in m._walk(m.root)}
+        self.latents = {k: x for k, (_, x) in fitted.items()}                 # (N, q) training latents
+        with torch.no_grad():
+            self.alpha = {k: torch.linalg.solve(self.nodes[k].kernel(x), y) for k, (y, x) in fitted.items()}
+            self.kern = {k: (n.log_len.detach().clone(), n.log_var.detach().clone()) for k, n in self.nodes.items()}
+        self.cols = {k: torch.from_numpy(c) for k, c in part_columns().items()}
+        self.dim = prior.rows.shape[1]
+        self.mean = torch.from_numpy(prior.mean).float()
+        self.std = torch.from_numpy(prior.std).float()
+
+    def node_mean(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        return rbf(x, self.latents[name], *self.kern[name]) @ self.alpha[name]
+
+    def leaves_from_root(self, x_root: torch.Tensor) -> dict[str, torch.Tensor]:
+        """(B, 3) root latents -> {leaf: (B, 2)} by the means down the tree."""
+        out = {}
+
+        def down(node, x):
+            if not node.children:
+                out[node.name] = x
+                return
+            y = self.node_mean(node.name, x)
+            k = 0
+            for c in node.children:
+                down(c, y[:, k:k + c.latent_dim])
+                k += c.latent_dim
+        down(self.nodes["root"], x_root)
+        return out
+
+    def features(self, leaf_latents: dict[str, torch.Tensor]) -> torch.Tensor:
+        """{leaf: (B, 2)} -> (B, D) feature rows (unnormalised: quaternions and shoulder translations)."""
+        B = next(iter(leaf_latents.values())).shape[0]
+        y = torch.zeros(B, self.dim)
+        for name, x in leaf_latents.items():
+            y[:, self.cols[name]] = self.node_mean(name, x)
+        return y * self.std + self.mean

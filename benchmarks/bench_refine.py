@@ -1,0 +1,121 @@
+"""Ablation of the refinement stage on the test split (issue 6), in the paper's table layout.
+
+    .venv/bin/python benchmarks/bench_refine.py --test-data DATA_DIR [--every 3] [--variants ...]
+
+Each (shard, camera) of the test dataset is one sequence (about 12 frames at 4 fps of one unseen dog
+doing one motion from one viewpoint). The network (soft decoder + flip, as `rgbddog predict`) runs on
+clean crops and on crops with one random 75/256 square occluded (as bench_network.py); then each
+variant refines its joints:
+  prior          H-GPLVM fit, shape estimated from the sequence's predicted bones (unknown dog), batch
+  prior:known    the same with the dog's true shape
+  prior:warm     frames in order, warm-started from the previous one
+  prior:warm+t   warm start and the temporal term
+  prior+mesh     prior fit, then mesh-to-cloud alignment (all matches, Method 3 repeats)
+  prior+mesh:mutual  mutual matches only (Method 5)
+Prints the tables, ms/frame of each variant, and the relative change of PA-MPJPE against the network.
+"""
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_network import occlude  # noqa: E402
+
+from rgbddog.body.dog import make_dog  # noqa: E402
+from rgbddog.body.shape_model import ShapeModel  # noqa: E402
+from rgbddog.cli import DEFAULT_MODEL, DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL  # noqa: E402
+from rgbddog.data.dataset import _dog_params, load_split  # noqa: E402
+from rgbddog.eval.metrics import format_table, metrics_3d  # noqa: E402
+from rgbddog.net.decode import DECODERS  # noqa: E402
+from rgbddog.net.infer import predict_maps  # noqa: E402
+from rgbddog.net.model import load_model  # noqa: E402
+from rgbddog.net.train import prepare, to_camera  # noqa: E402
+from rgbddog.prior.pose_prior import load_prior  # noqa: E402
+from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames  # noqa: E402
+from rgbddog.refine.mesh_align import depth_cloud  # noqa: E402
+from rgbddog.refine.shape import estimate_dog  # noqa: E402
+
+VARIANTS = ("prior", "prior:known", "prior:warm", "prior:warm+t", "prior+mesh", "prior+mesh:mutual")
+
+
+def network(model, arrays, occluded):
+    s = prepare(arrays, model.cfg)
+    inputs = occlude(s.inputs, np.random.default_rng(0)) if occluded else s.inputs
+    maps = np.concatenate([predict_maps(model, inputs[k:k + 64], flip=True) for k in range(0, len(inputs), 64)])
+    j_in, _ = DECODERS["soft"](maps, model.cfg.input_size)
+    cam, uv = to_camera(j_in, s, np.arange(len(j_in)), model.cfg)
+    mask = inputs[:, -1] > 0                       # the occluder removes depth pixels too
+    return cam, uv, mask, s
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--test-data", required=True)
+    ap.add_argument("--model", default=str(DEFAULT_MODEL))
+    ap.add_argument("--prior", default=str(DEFAULT_PRIOR))
+    ap.add_argument("--shape-model", default=str(DEFAULT_SHAPE_MODEL))
+    ap.add_argument("--every", type=int, default=3, help="every k-th shard")
+    ap.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    ap.add_argument("--occluded-variants", nargs="*", default=["prior", "prior+mesh"])
+    ap.add_argument("--lambda-2d", type=float, default=FitConfig.lambda_2d)
+    ap.add_argument("--temporal", type=float, default=0.5)
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    model = load_model(args.model)
+    prior = load_prior(args.prior)
+    shape_model = ShapeModel.load(args.shape_model)
+    arrays = load_split(args.test_data, split="test", every=args.every)
+    seq = arrays["shard"] * 100 + arrays["camera"]
+    order = np.lexsort((arrays["frame"], seq))               # sequences contiguous, frames in order
+    arrays = {k: v[order] for k, v in arrays.items()}
+    seq = seq[order]
+    gt = arrays["joints_cam"]
+    print(f"test: {len(gt)} frames in {len(np.unique(seq))} sequences, dogs {sorted(set(arrays['dog'].astype(str)))}")
+    known = {d: make_dog(_dog_params(d)) for d in sorted(set(arrays["dog"].astype(str)))}
+    base = FitConfig(lambda_2d=args.lambda_2d)
+    rows, summary = [], []
+    for occluded in (False, True):
+        cam_pred, uv_pred, mask, s = network(model, arrays, occluded)
+        tag = " occl." if occluded else ""
+        t_net = metrics_3d(cam_pred, gt)
+        rows.append(("all test", "CNN" + tag, t_net))
+        variants = args.variants if not occluded else [v for v in args.variants if v in args.occluded_variants]
+        for var in variants:
+            mode, _, opt = var.partition(":")
+            cfg = replace(base, warm_start="warm" in opt, temporal=args.temporal if opt == "warm+t" else 0.0,
+                          mesh_mutual=opt == "mutual")
+            out = np.full_like(cam_pred, np.nan)
+            flagged = np.zeros(len(gt), bool)
+            t0 = time.perf_counter()
+            for sq in np.unique(seq):
+                idx = np.flatnonzero(seq == sq)
+                fr = arrays["intrinsics"][idx[0]]
+                if opt == "known":
+                    dog = known[str(arrays["dog"][idx[0]])]
+                else:
+                    dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]))
+                clouds = None
+                if mode == "prior+mesh":
+                    clouds = [depth_cloud(arrays["depth"][i] / 1000.0, mask[i], fr, crop=arrays["crop"][i]) for i in idx]
+                res = PriorFitter(prior, dog, cfg).fit(cam_pred[idx], uv_pred[idx], fr, clouds=clouds)
+                out[idx] = res.joints_cam
+                flagged[idx] = res.flagged
+            ms = 1000 * (time.perf_counter() - t0) / len(gt)
+            ok = ~flagged
+            t = metrics_3d(out[ok], gt[ok])
+            rows.append(("all test", var + tag, t))
+            change = 100 * (t["PA-MPJPE"]["All"] / metrics_3d(cam_pred[ok], gt[ok])["PA-MPJPE"]["All"] - 1)
+            summary.append(f"{var + tag:24s} {ms:7.1f} ms/frame  PA-MPJPE All {t['PA-MPJPE']['All']:.3f} "
+                           f"({change:+.1f}% vs network)  flagged {flagged.sum()}")
+            print(summary[-1], flush=True)
+    print(format_table(rows))
+    print("\n".join(summary))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""Refinement of a predicted sequence, as `rgbddog predict --refine` runs it: choose the dog (estimated
+from the predicted bones, a preset, or a params JSON), fit the pose prior, optionally align the mesh to
+the depth, and export the kinematic skeleton (BVH) and the posed meshes (OBJ per frame).
+
+Camera frame: OpenCV axes (x right, y down, z forward), metres. The BVH is y-up (BVH's convention): it is
+the camera frame turned 180 degrees about x (y up, z towards the camera), so a viewer shows the dog
+upright as the camera saw it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..body.dog import Dog, make_dog
+from ..body.params import load_params
+from ..body.rotations import quat_multiply
+from ..body.shape_model import ShapeModel
+from ..errors import InputError
+from ..io.bvh import Motion, write_bvh
+from ..io.files import atomic_write_text
+from .fit import FitConfig, FitResult, PriorFitter, bad_frames
+from .shape import estimate_dog
+
+REFINE_MODES = ("none", "prior", "prior+mesh")
+CAM_TO_BVH = np.diag([1.0, -1.0, -1.0])          # 180 degrees about x
+_CAM_TO_BVH_QUAT = np.array([0.0, 1.0, 0.0, 0.0])
+
+
+def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path) -> tuple[Dog, np.ndarray | None]:
+    """'estimate' (bones of the predicted joints -> shape model), a preset name or a params JSON
+    -> (dog, shape coefficients or None)."""
+    if shape == "estimate":
+        model = ShapeModel.load(shape_model_path)
+        return estimate_dog(model, joints_cam, ~bad_frames(joints_cam))
+    return make_dog(load_params(shape)), None
+
+
+def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: FitConfig = FitConfig(),
+           progress=None) -> FitResult:
+    """Predicted joints (F, 43, 3), pixels (F, 43, 2), cam (fx, fy, cx, cy) -> the prior fit
+    (mode 'prior') or the prior fit with mesh alignment to per-frame clouds (mode 'prior+mesh')."""
+    if mode not in REFINE_MODES[1:]:
+        raise InputError(f"unknown refinement '{mode}'; choose from {', '.join(REFINE_MODES)}")
+    if mode == "prior+mesh" and clouds is None:
+        raise InputError("--refine prior+mesh needs the depth frames")
+    fitter = PriorFitter(prior, dog, cfg)
+    return fitter.fit(joints_cam, uv, cam, clouds=clouds if mode == "prior+mesh" else None, progress=progress)
+
+
+def _filled(a: np.ndarray, ok: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Frames not ok take the last ok frame's values (the fallback before the first)."""
+    out = np.empty_like(a)
+    last = fallback
+    for f in range(len(a)):
+        last = a[f] if ok[f] else last
+        out[f] = last
+    return out
+
+
+def write_skeleton_bvh(path: Path, dog: Dog, fit: FitResult, frame_time: float) -> None:
+    """The fitted skeleton as BVH (y-up, see the module doc); flagged frames repeat the previous pose."""
+    ok = ~fit.flagged
+    q = _filled(fit.quats, ok, dog.neutral_quats)
+    q[:, 0] = quat_multiply(np.broadcast_to(_CAM_TO_BVH_QUAT, q[:, 0].shape), q[:, 0])
+    root = _filled(fit.root_pos, ok, np.zeros(3)) @ CAM_TO_BVH.T
+    t = _filled(fit.translations, ok, np.zeros((43, 3)))
+    write_bvh(path, Motion(dog.offsets, q, root, t, frame_time))
+
+
+def write_meshes(out_dir: Path, dog: Dog, fit: FitResult, frames: np.ndarray) -> int:
+    """One OBJ per fitted frame (camera frame) -> the number written."""
+    from ..io.export import obj_text
+    n = 0
+    for k in np.flatnonzero(~fit.flagged):
+        verts = dog.pose(fit.quats[k:k + 1], fit.root_pos[k:k + 1], fit.translations[k:k + 1])[0]
+        atomic_write_text(out_dir / f"{int(frames[k]):06d}.obj", obj_text(verts, dog.faces))
+        n += 1
+    return n
