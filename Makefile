@@ -19,13 +19,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job on bundled defaults: a corgi walking (a dog and a capture clip the shipped model never
-# saw) rendered as a noisy Kinect v2 recording, then 3D joints predicted and scored against the truth.
+# saw) rendered as a noisy Kinect v2 recording, then 3D joints predicted, refined (pose prior, estimated
+# shape, mesh alignment) and scored against the truth, the network alone beside the refined result.
 demo: $(STAMP)
 	$(BIN)/rgbddog render --dog corgi --motion samples/corgi_walk03.bvh --noise kinect_v2 --cam-pose 60,20,2.5 --out out/demo/recording
 	$(BIN)/rgbddog predict out/demo/recording --out out/demo/prediction
 	$(BIN)/rgbddog evaluate --pred out/demo/prediction --gt out/demo/recording/gt.csv --name corgi
 	$(BIN)/rgbddog dog gallery --out out/gallery.png
-	@echo "demo: joints in out/demo/prediction/joints3d.csv (camera frame, metres), overlays in out/demo/prediction/overlays/, metrics.json beside them; breed gallery in out/gallery.png"
+	@echo "demo: in out/demo/prediction/: joints3d.csv (refined; camera frame, metres), joints3d_network.csv, skeleton.bvh, meshes/*.obj, overlays/, metrics.json; breed gallery in out/gallery.png"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
@@ -34,6 +35,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_body.py
 	$(BIN)/python benchmarks/bench_shape.py
 	$(BIN)/python benchmarks/bench_network.py --speed
+	@echo "accuracy and refinement benchmarks need a generated test set: see docs/benchmarks.md"
 
 clean:
 	rm -rf $(VENV) out

@@ -8,10 +8,15 @@ clean crops and on crops with one random 75/256 square occluded (as bench_networ
 variant refines its joints:
   prior          H-GPLVM fit, shape estimated from the sequence's predicted bones (unknown dog), batch
   prior:known    the same with the dog's true shape
+  prior:t        batched with the temporal term coupling neighbouring frames
   prior:warm     frames in order, warm-started from the previous one
-  prior:warm+t   warm start and the temporal term
+  prior:warm+t   warm start and the temporal term (to the previous frame's fit)
+  prior:noswap   without the left/right leg exchange check
+  prior:now2     W1 alone (without the bone-length weights W2)
   prior+mesh     prior fit, then mesh-to-cloud alignment (all matches, Method 3 repeats)
+  prior+mesh:t   the same with the temporal term (rgbddog predict's default)
   prior+mesh:mutual  mutual matches only (Method 5)
+Options combine with '+': prior+mesh:t+known. --speed also times warm-started frames alone.
 Prints the tables, ms/frame of each variant, and the relative change of PA-MPJPE against the network.
 """
 import argparse
@@ -40,7 +45,8 @@ from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames  # noqa: E402
 from rgbddog.refine.mesh_align import depth_cloud  # noqa: E402
 from rgbddog.refine.shape import estimate_dog  # noqa: E402
 
-VARIANTS = ("prior", "prior:known", "prior:warm", "prior:warm+t", "prior+mesh", "prior+mesh:mutual")
+VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "prior:noswap", "prior+mesh",
+            "prior+mesh:t", "prior+mesh:mutual", "prior+mesh:t+known")
 
 
 def network(model, arrays, occluded):
@@ -60,24 +66,28 @@ def main():
     ap.add_argument("--prior", default=str(DEFAULT_PRIOR))
     ap.add_argument("--shape-model", default=str(DEFAULT_SHAPE_MODEL))
     ap.add_argument("--every", type=int, default=3, help="every k-th shard")
+    ap.add_argument("--split", default="test", help="test, or train with --data of the training set and --every 20 "
+                    "for its validation shards (where the refinement's settings were chosen)")
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS))
     ap.add_argument("--occluded-variants", nargs="*", default=["prior", "prior+mesh"])
     ap.add_argument("--lambda-2d", type=float, default=FitConfig.lambda_2d)
     ap.add_argument("--temporal", type=float, default=0.5)
+    ap.add_argument("--iters-warm", type=int, default=FitConfig.iters_warm)
+    ap.add_argument("--speed", action="store_true", help="time warm-started frames (sequence minus its cold first frame)")
     args = ap.parse_args()
     torch.set_num_threads(2)
     model = load_model(args.model)
     prior = load_prior(args.prior)
     shape_model = ShapeModel.load(args.shape_model)
-    arrays = load_split(args.test_data, split="test", every=args.every)
+    arrays = load_split(args.test_data, split=args.split, every=args.every)
     seq = arrays["shard"] * 100 + arrays["camera"]
     order = np.lexsort((arrays["frame"], seq))               # sequences contiguous, frames in order
     arrays = {k: v[order] for k, v in arrays.items()}
     seq = seq[order]
     gt = arrays["joints_cam"]
-    print(f"test: {len(gt)} frames in {len(np.unique(seq))} sequences, dogs {sorted(set(arrays['dog'].astype(str)))}")
+    print(f"{args.split}: {len(gt)} frames in {len(np.unique(seq))} sequences, dogs {sorted(set(arrays['dog'].astype(str)))}")
     known = {d: make_dog(_dog_params(d)) for d in sorted(set(arrays["dog"].astype(str)))}
-    base = FitConfig(lambda_2d=args.lambda_2d)
+    base = FitConfig(lambda_2d=args.lambda_2d, iters_warm=args.iters_warm)
     rows, summary = [], []
     for occluded in (False, True):
         cam_pred, uv_pred, mask, s = network(model, arrays, occluded)
@@ -87,15 +97,17 @@ def main():
         variants = args.variants if not occluded else [v for v in args.variants if v in args.occluded_variants]
         for var in variants:
             mode, _, opt = var.partition(":")
-            cfg = replace(base, warm_start="warm" in opt, temporal=args.temporal if opt == "warm+t" else 0.0,
-                          mesh_mutual=opt == "mutual")
+            opts = set(opt.split("+"))
+            cfg = replace(base, warm_start="warm" in opts, temporal=args.temporal if "t" in opts else 0.0,
+                          mesh_mutual="mutual" in opts, leg_swap_check="noswap" not in opts,
+                          bone_weights="now2" not in opts)
             out = np.full_like(cam_pred, np.nan)
             flagged = np.zeros(len(gt), bool)
             t0 = time.perf_counter()
             for sq in np.unique(seq):
                 idx = np.flatnonzero(seq == sq)
                 fr = arrays["intrinsics"][idx[0]]
-                if opt == "known":
+                if "known" in opts:
                     dog = known[str(arrays["dog"][idx[0]])]
                 else:
                     dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]))
@@ -115,6 +127,24 @@ def main():
             print(summary[-1], flush=True)
     print(format_table(rows))
     print("\n".join(summary))
+    if args.speed:
+        cfg = replace(base, warm_start=True, temporal=0.0)
+        t_all = t_first = 0.0
+        n = 0
+        for sq in np.unique(seq)[:8]:
+            idx = np.flatnonzero(seq == sq)
+            dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]))
+            fitter = PriorFitter(prior, dog, cfg)
+            fr = arrays["intrinsics"][idx[0]]
+            t0 = time.perf_counter()
+            fitter.fit(cam_pred[idx[:1]], uv_pred[idx[:1]], fr)
+            t1 = time.perf_counter()
+            fitter.fit(cam_pred[idx], uv_pred[idx], fr)
+            t_first += t1 - t0
+            t_all += time.perf_counter() - t1
+            n += len(idx) - 1
+        print(f"warm start: {1000 * (t_all - t_first) / n:.1f} ms per warm-started frame "
+              f"(first frame cold {1000 * t_first / 8:.0f} ms), {cfg.iters_warm} iterations")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from rgbddog.io.files import atomic_savez
 from rgbddog.motion.generate import ACTIONS, ActionSpec, generate
 from rgbddog.motion.mocap import load_joint_positions
 from rgbddog.motion.retarget import retarget_capture
-from rgbddog.prior.pose_prior import build_prior, pose_rows_from_motions, reconstruct_training, save_prior
+from rgbddog.prior.pose_prior import build_prior, pose_rows_from_motions, read_back_error_mm, save_prior
 from rgbddog.io.bvh import Motion
 
 TRAIN_CLIPS = ("dog_run00", "dog_run02", "dog_walk00", "dog_walk01", "dog_walk02", "dog_walk04", "dog_walk09")
@@ -48,6 +48,7 @@ def main():
     ap.add_argument("--max-poses", type=int, default=600)
     ap.add_argument("--iters", type=int, default=300)
     ap.add_argument("--seconds", type=float, default=4.0, help="length of each generated action")
+    ap.add_argument("--dims", type=int, nargs=3, default=(2, 3, 3), help="latent sizes: leaf, legs node, root")
     args = ap.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -74,15 +75,14 @@ def main():
     quats, trans = pose_rows_from_motions(motions, mirror=True)
     print(f"{frames} frames, {2 * frames} with mirrors -> {len(quats)} distinct poses", flush=True)
     t1 = time.time()
-    prior = build_prior(quats, trans, args.max_poses, args.iters,
+    prior = build_prior(quats, trans, args.max_poses, args.iters, dims=tuple(args.dims),
                         progress=lambda k, n, loss: k % 50 == 0 and print(f"  iter {k}/{n} loss {loss:.1f}", flush=True))
     fit_s = time.time() - t1
-    rows = reconstruct_training(prior)
-    err = np.abs(rows - prior.rows).mean()
     save_prior(prior, args.out)
+    err_mm = read_back_error_mm(prior, dog_of("beagle").offsets)
     meta = {"clips": TRAIN_CLIPS, "dogs": DOGS, "actions": ACTIONS, "frames": frames, "distinct_poses": len(quats),
-            "poses_fitted": len(prior.rows), "iters": args.iters, "fit_seconds": round(fit_s, 1),
-            "feature_read_back_mae": float(err)}
+            "poses_fitted": len(prior.rows), "iters": args.iters, "latent_dims": list(args.dims), "fit_seconds": round(fit_s, 1),
+            "training_poses_read_back_mm": round(err_mm, 1), "read_back_skeleton": "beagle"}
     Path(args.out).with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
     print(f"wrote {args.out}: {json.dumps(meta)}")
 

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from rgbddog.body.dog import make_dog
@@ -10,3 +12,16 @@ SAMPLE_BREEDS = ("chihuahua", "dachshund", "bulldog", "beagle", "german_shepherd
 @pytest.fixture(scope="session")
 def dogs():
     return {name: make_dog(preset(name)) for name in SAMPLE_BREEDS}
+
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "corgi_walk03.bvh"
+
+
+@pytest.fixture(scope="session")
+def recording(tmp_path_factory):
+    """The bundled held-out sample (corgi, capture clip walk03) rendered with Kinect noise: 8 frames."""
+    from rgbddog.cli import main
+    out = tmp_path_factory.mktemp("rec")
+    main(["render", "--dog", "corgi", "--motion", str(SAMPLE), "--frames", "0:40:5", "--noise", "kinect_v2",
+          "--cam-pose", "60,20,2.5", "--out", str(out)])
+    return out

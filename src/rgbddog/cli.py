@@ -331,7 +331,7 @@ MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 DEFAULT_MODEL = Path(os.environ.get("RGBDDOG_MODEL", MODELS_DIR / "rgbddog_cpu_small.safetensors"))
 DEFAULT_PRIOR = Path(os.environ.get("RGBDDOG_PRIOR", MODELS_DIR / "rgbddog_prior.npz"))
 DEFAULT_SHAPE_MODEL = Path(os.environ.get("RGBDDOG_SHAPE_MODEL", MODELS_DIR / "rgbddog_shape_model.npz"))
-DEFAULT_REFINE = "prior"        # the best measured refinement (docs/prior.md)
+DEFAULT_REFINE = "prior+mesh"   # the best measured refinement (docs/prior.md)
 
 
 @cli.command("train")
@@ -375,8 +375,8 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
 @click.option("--prior", "prior_path", type=click.Path(dir_okay=False), default=None, help="Pose prior npz (default: shipped).")
 @click.option("--warm-start/--no-warm-start", default=False, show_default=True,
               help="Fit frames in order, each from the previous one (else all frames independently, batched).")
-@click.option("--temporal", type=float, default=0.0, show_default=True,
-              help="Weight of the temporal smoothness term (with --warm-start).")
+@click.option("--temporal", type=float, default=0.5, show_default=True,
+              help="Weight of the temporal smoothness term between consecutive frames (0 for unrelated frames).")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate written to skeleton.bvh.")
 @click.option("--meshes/--no-meshes", default=True, show_default=True, help="With --refine: write meshes/NNNNNN.obj.")
 @click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
@@ -466,9 +466,10 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
 @click.option("--pred", "pred_dir", type=click.Path(file_okay=False), required=True, help="Folder written by predict.")
 @click.option("--gt", "gt_path", type=click.Path(dir_okay=False), required=True, help="gt.csv (rgbddog render).")
 @click.option("--name", default=None, help="Dog name for the table (default: the gt folder's name).")
-@click.option("--method", default="network", show_default=True)
+@click.option("--method", default=None, help="Method name for the table (default: network, or refined).")
 def evaluate_cmd(pred_dir, gt_path, name, method):
-    """Compare predictions with ground truth: the paper's table (MPJPE, PA-MPJPE, PCK) and metrics.json."""
+    """Compare predictions with ground truth: the paper's table (MPJPE, PA-MPJPE, PCK) and metrics.json.
+    When predict refined the joints, the network's own joints (joints3d_network.csv) get a row too."""
     import numpy as np
     from .eval.metrics import format_table, metrics_2d, metrics_3d
     from .io.files import atomic_write_text
@@ -483,10 +484,18 @@ def evaluate_cmd(pred_dir, gt_path, name, method):
     i3, i2, ig = (np.searchsorted(f, common) for f in (f3, f2, fg))
     table = metrics_3d(j3[i3], jg[ig]) | metrics_2d(uv[i2], uvg[ig], area[i2])
     name = name or Path(gt_path).resolve().parent.name
-    click.echo(format_table([(name, method, table)]))
+    rows, result = [], {}
+    net_path = pred_dir / "joints3d_network.csv"
+    if net_path.is_file():
+        fn, jn, _ = read_joints3d(net_path)
+        result["network"] = metrics_3d(jn[np.searchsorted(fn, common)], jg[ig])
+        rows.append((name, "network", result["network"]))
+    method = method or ("refined" if rows else "network")
+    rows.append((name, method, table))
+    click.echo(format_table(rows))
     click.echo(f"{len(common)} frames; 3D metrics in head units (head bone = 2), PCK 2D at 0.05 sqrt(mask area)")
     atomic_write_text(pred_dir / "metrics.json", json.dumps({"dog": name, "method": method, "frames": int(len(common)),
-                                                             "metrics": table}, indent=2) + "\n")
+                                                             "metrics": table} | result, indent=2) + "\n")
     click.echo(f"wrote {pred_dir / 'metrics.json'}")
 
 
@@ -508,10 +517,8 @@ def prior():
 def prior_train(motion_paths, out, max_poses, iters, no_mirror, seed):
     """Fit the H-GPLVM pose prior to motions (mirrored, near-duplicates removed) and save it as npz."""
     import time
-    import numpy as np
-    from .body.kinematics import forward_kinematics
     from .io.bvh import read_bvh
-    from .prior.pose_prior import build_prior, features_to_pose, pose_rows_from_motions, reconstruct_training, save_prior
+    from .prior.pose_prior import build_prior, pose_rows_from_motions, read_back_error_mm, save_prior
     if not out.endswith(".npz"):
         raise InputError(f"--out '{out}' must end in .npz")
     if max_poses < 10 or iters < 1:
@@ -522,18 +529,31 @@ def prior_train(motion_paths, out, max_poses, iters, no_mirror, seed):
     bar = click.progressbar(length=iters, label="fitting H-GPLVM", file=sys.stderr)
     with bar:
         model = build_prior(quats, trans, max_poses, iters, seed, progress=lambda k, n, loss: bar.update(1))
-    rows = reconstruct_training(model)
     save_prior(model, out)
     # sanity: the training poses read back through the tree, as joints of the first motion's skeleton
-    n = len(rows)
-    identity, zeros = np.tile([1.0, 0, 0, 0], (n, 43, 1)), np.zeros((n, 43, 3))
-    joints = []
-    for r in (model.rows, rows):
-        q, t = features_to_pose(r, identity, zeros)
-        joints.append(forward_kinematics(motions[0].offsets, q, np.zeros((n, 3)), t)[0])
-    err_mm = 1000 * float(np.linalg.norm(joints[1] - joints[0], axis=-1).mean())
+    n, err_mm = len(model.rows), read_back_error_mm(model, motions[0].offsets)
     click.echo(f"wrote {out}: {n} of {len(quats)} distinct poses, fitted in {time.time() - t0:.0f} s; "
                f"training poses read back within {err_mm:.1f} mm (mean joint error)")
+
+
+@prior.command("samples")
+@click.option("--prior", "prior_path", type=click.Path(dir_okay=False), default=None, help="Prior npz (default: shipped).")
+@click.option("--dog", "dog_spec", default="beagle", show_default=True, help="Preset or params JSON to pose.")
+@click.option("-n", "count", type=int, default=12, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="PNG to write.")
+def prior_samples(prior_path, dog_spec, count, seed, out):
+    """Draw poses sampled from the prior's root latent space, decoded down the tree, as a PNG."""
+    from .body.dog import make_dog
+    from .body.params import load_params
+    from .io.files import atomic_write
+    from .prior.pose_prior import load_prior
+    from .viz.prior_plot import prior_samples_png
+    if not out.endswith(".png") or not 1 <= count <= 64:
+        raise InputError("--out must end in .png and -n be 1..64")
+    png = prior_samples_png(load_prior(prior_path or DEFAULT_PRIOR), make_dog(load_params(dog_spec)), count, seed=seed)
+    atomic_write(out, lambda f: f.write(png))
+    click.echo(f"wrote {out}: {count} poses from the prior's root latent space")
 
 
 def main(argv=None):

@@ -1,15 +1,12 @@
 """The shipped model end to end: render a held-out dog on the bundled held-out motion, predict, evaluate."""
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from rgbddog.cli import DEFAULT_MODEL, main
-
-SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "corgi_walk03.bvh"
 
 
 def run(args, capsys):
@@ -23,18 +20,10 @@ def run_ok(args, capsys):
     return capsys.readouterr()
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rec")
-    main(["render", "--dog", "corgi", "--motion", str(SAMPLE), "--frames", "0:40:5", "--noise", "kinect_v2",
-          "--cam-pose", "60,20,2.5", "--out", str(out)])
-    return out
-
-
 def test_shipped_model_accuracy(recording, tmp_path, capsys):
     assert DEFAULT_MODEL.is_file() and DEFAULT_MODEL.stat().st_size < 20e6
     pred = tmp_path / "pred"
-    run_ok(["predict", str(recording), "--out", str(pred)], capsys)
+    run_ok(["predict", str(recording), "--out", str(pred), "--refine", "none"], capsys)
     header = (pred / "joints3d.csv").read_text().splitlines()[0].split(",")
     assert header[:5] == ["frame", "root_x", "root_y", "root_z", "root_score"] and len(header) == 1 + 43 * 4
     assert len(list((pred / "overlays").glob("*.png"))) == 8
@@ -52,7 +41,7 @@ def test_bad_inputs(recording, tmp_path, capsys):
     Image.fromarray(np.full((424, 512), 90, np.uint8)).save(depth[1])            # an 8-bit image
     Image.fromarray(np.zeros((424, 512), np.uint8)).save(seq / "mask" / depth[2].name)   # an empty mask
     pred = tmp_path / "pred"
-    err = run_ok(["predict", str(seq), "--out", str(pred), "--no-overlays"], capsys).err
+    err = run_ok(["predict", str(seq), "--out", str(pred), "--no-overlays", "--no-meshes"], capsys).err
     assert "skipped frame" in err and "16-bit" in err and "empty mask" in err
     rows = (pred / "joints3d.csv").read_text().splitlines()
     assert len(rows) == 1 + 6 and len((pred / "skipped.csv").read_text().splitlines()) == 3

@@ -62,26 +62,27 @@ class PosePrior:
 
 
 def build_prior(quats: np.ndarray, translations: np.ndarray, max_poses: int = 400, iters: int = 300,
-                seed: int = 0, progress=None) -> PosePrior:
-    """(F, 43, 4) rotations, (F, 43, 3) translations -> a fitted 9-node H-GPLVM."""
+                seed: int = 0, progress=None, dims: tuple[int, int, int] = (LEAF_DIM, LEGS_DIM, ROOT_DIM)) -> PosePrior:
+    """(F, 43, 4) rotations, (F, 43, 3) translations -> a fitted 9-node H-GPLVM; dims = latent sizes of
+    (each leaf, the legs node, the root)."""
     rows = prior_features(quats, translations)
     rng = np.random.default_rng(seed)
     if len(rows) > max_poses:
         rows = rows[np.sort(rng.choice(len(rows), max_poses, replace=False))]
     mean, std = rows.mean(0), rows.std(0) + 1e-3
-    root, leaves = _tree(rows, mean, std)
+    root, leaves = _tree(rows, mean, std, dims)
     torch.manual_seed(seed)
     model = HGPLVM(root)
     model.fit(iters=iters, progress=progress)
     return PosePrior(model, leaves, mean, std, rows)
 
 
-def _tree(rows, mean, std):
+def _tree(rows, mean, std, dims=(LEAF_DIM, LEGS_DIM, ROOT_DIM)):
     """The 9-node hierarchy over normalised rows -> (root node, {leaf name: node})."""
     y = torch.from_numpy((rows - mean) / std).float()
-    leaves = {p: Node(p, LEAF_DIM, data=y[:, c]) for p, c in part_columns().items()}
-    legs = Node("legs", LEGS_DIM, children=[leaves[p] for p in PARTS if p.startswith("leg_")])
-    root = Node("root", ROOT_DIM, children=[leaves["tail"], legs, leaves["spine"], leaves["head"]])
+    leaves = {p: Node(p, int(dims[0]), data=y[:, c]) for p, c in part_columns().items()}
+    legs = Node("legs", int(dims[1]), children=[leaves[p] for p in PARTS if p.startswith("leg_")])
+    root = Node("root", int(dims[2]), children=[leaves["tail"], legs, leaves["spine"], leaves["head"]])
     return root, leaves
 
 
@@ -91,7 +92,9 @@ _PARAMS = ("A", "log_len", "log_var", "log_noise")
 def save_prior(prior: PosePrior, path) -> None:
     """npz (no pickle): training rows, normalisation, and every node's back-constraint and kernel."""
     from ..io.files import atomic_savez
-    arrays = {"rows": prior.rows, "mean": prior.mean, "std": prior.std}
+    n = prior.model.root
+    dims = np.array([prior.leaves["tail"].latent_dim, n.children[1].latent_dim, n.latent_dim])
+    arrays = {"rows": prior.rows, "mean": prior.mean, "std": prior.std, "dims": dims}
     for node in prior.model._walk(prior.model.root):
         for k in _PARAMS:
             arrays[f"{node.name}.{k}"] = getattr(node, k).detach().numpy()
@@ -104,7 +107,7 @@ def load_prior(path) -> PosePrior:
     try:
         with np.load(path, allow_pickle=False) as f:
             d = {k: f[k] for k in f.files}
-        root, leaves = _tree(d["rows"], d["mean"], d["std"])
+        root, leaves = _tree(d["rows"], d["mean"], d["std"], d.get("dims", (LEAF_DIM, LEGS_DIM, ROOT_DIM)))
         model = HGPLVM(root)
         for node in model._walk(root):
             for k in _PARAMS:
@@ -115,9 +118,10 @@ def load_prior(path) -> PosePrior:
     return PosePrior(model, leaves, d["mean"], d["std"], d["rows"])
 
 
-def reconstruct_training(prior: PosePrior) -> np.ndarray:
+def reconstruct_training(prior: PosePrior, from_leaves: bool = False) -> np.ndarray:
     """The prior's own reading of its training poses: root latents -> legs and leaf latents -> features,
-    all by GP posterior means down the tree. -> (N, D) feature rows (unnormalised)."""
+    all by GP posterior means down the tree (from_leaves: each leaf from its own fitted latents, the
+    floor of a fit that optimises the leaves, as `refine.fit` does). -> (N, D) feature rows (unnormalised)."""
     m = prior.model
     fitted = m.fitted()
     out = np.zeros_like(prior.rows)
@@ -125,7 +129,7 @@ def reconstruct_training(prior: PosePrior) -> np.ndarray:
 
     def down(node, x):
         if not node.children:
-            out[:, cols[node.name]] = m.reconstruct(node, x, fitted).numpy()
+            out[:, cols[node.name]] = m.reconstruct(node, fitted[node.name][1] if from_leaves else x, fitted).numpy()
             return
         y = m.reconstruct(node, x, fitted)
         k = 0
@@ -134,6 +138,19 @@ def reconstruct_training(prior: PosePrior) -> np.ndarray:
             k += c.latent_dim
     down(m.root, fitted["root"][1])
     return out * prior.std + prior.mean
+
+
+def read_back_error_mm(prior: PosePrior, offsets: np.ndarray, from_leaves: bool = False) -> float:
+    """Mean joint distance (mm) between the training poses and their reading through the tree
+    (`reconstruct_training`), both posed on the skeleton `offsets` (43, 3) with the root fixed."""
+    from ..body.kinematics import forward_kinematics
+    n = len(prior.rows)
+    identity, zeros = np.tile([1.0, 0, 0, 0], (n, 43, 1)), np.zeros((n, 43, 3))
+    joints = []
+    for r in (prior.rows, reconstruct_training(prior, from_leaves)):
+        q, t = features_to_pose(r, identity, zeros)
+        joints.append(forward_kinematics(offsets, q, np.zeros((n, 3)), t)[0])
+    return 1000 * float(np.linalg.norm(joints[1] - joints[0], axis=-1).mean())
 
 
 def features_to_pose(rows: np.ndarray, quats_ref: np.ndarray, translations_ref: np.ndarray):

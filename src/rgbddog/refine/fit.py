@@ -9,15 +9,18 @@ rotation R, root translation T and shoulder translations t. Our choices where th
 - Both terms are weighted means (divided by sum g), and the 2D residual is turned into metres at the
   joint's depth (pixels * z / f), so lambda is unit-free; the residuals are |.| (not squared), as Eq. 1,
   smoothed by a 1 mm epsilon.
-- W2 = clip(1 - |L - L_N| / L, 0, 1) per bone (L: the dog's bone length, L_N: this frame's predicted),
-  given to the bone's child joint; "the inverse of the deviation, capped to [0, 1]" read as 1 - deviation.
+- W2 = clip(1 / (|L - L_N| / L), 0, 1) per bone (L: the dog's bone length, L_N: this frame's
+  predicted), given to the bone's child joint: "the inverse of the deviation, capped to [0, 1]" read
+  literally, so only bones more than 100% off lose weight. The other reading, 1 - deviation,
+  measured no better on network predictions and worse on noisy joints (docs/prior.md).
 - Stages: (1) the 50 k-means centres of the root latent space, each posed by the best root rotation
   about the predicted root (weighted Kabsch, translation fixed), keep the best; (2) Adam on the root
   latent and root rotation; (3) Adam on every leaf latent (started from the root's decoding), root
   rotation, root translation and shoulder translations.
 - Frames are fitted as a batch (Adam is element-wise, so this is the same as one at a time), or in
-  order with a warm start from the previous frame and an optional temporal term
-  `temporal * mean_b |F_b(t) - F_b(t-1)|` (the paper had none); both are measured in docs/prior.md.
+  order with a warm start from the previous frame. The optional temporal term (the paper had none),
+  `temporal * mean_b |F_b(t) - F_b(t-1)|`, ties each frame to the previous fit when warm-starting, and
+  couples the whole sequence (both neighbours) when batched. Both are measured in docs/prior.md.
 - A frame with NaN or collapsed joints (spread under 2 cm) is not fitted: it is flagged, its output is
   NaN, and a warm start begins afresh after it.
 """
@@ -36,21 +39,27 @@ from ..motion.poseset import PRIOR_JOINTS, PRIOR_TRANSLATIONS
 from ..prior.pose_prior import PosePrior, PriorDecoder
 
 
+SHOULDER_SLIDE_M = 0.03
+
+
 @dataclass(frozen=True)
 class FitConfig:
     lambda_2d: float = 1.0
     candidates: int = 50
     iters_root: int = 40
     iters_leaves: int = 80
-    iters_warm: int = 30
+    iters_warm: int = 15
     lr: float = 0.03
     warm_start: bool = False
-    temporal: float = 0.0
+    temporal: float = 0.5         # measured better than 0 on the validation shards (docs/prior.md)
     mesh_weight: float = 1.0      # mesh-to-cloud term (mean matched distance, m) next to Eq. 1
     mesh_rounds: int = 3          # re-match up to this many times while the objective falls >= 5%
     mesh_iters: int = 40
     mesh_mutual: bool = False     # only mutual matches (Methods 4-5)
     mesh_pairs: int = 400         # matches sampled per frame per round
+    leg_swap_check: bool = True   # also try the prediction with left/right front or hind legs exchanged
+    bone_weights: bool = True     # W2 (bone-length deviation) on top of W1
+    warm_restart: float = 1.5     # warm start: refit a frame cold when its loss exceeds this x the previous
 
 
 @dataclass(frozen=True)
@@ -88,11 +97,30 @@ def best_rotation(H: np.ndarray) -> np.ndarray:
     return V @ D @ Ut
 
 
-def joint_weights(joints_cam: np.ndarray, dog_bone_lengths: np.ndarray) -> np.ndarray:
-    """W1 x W2 (F, 43) for predicted joints (F, 43, 3) and the dog's (42,) bone lengths."""
+def _leg_swaps() -> tuple[np.ndarray, ...]:
+    """Joint permutations: none, front legs exchanged, hind legs exchanged, both."""
+    from ..body.skeleton import JOINT_NAMES, MIRROR
+    front = [j for j, n in enumerate(JOINT_NAMES) if n[1:] in ("Shoulder", "Arm", "Forearm", "Wrist", "Hand", "Finger")]
+    hind = [j for j, n in enumerate(JOINT_NAMES) if n[1:] in ("Leg", "LowerLeg", "Ankle", "Foot", "Toe")]
+    perms = []
+    for chains in ((), (front,), (hind,), (front, hind)):
+        p = np.arange(len(JOINT_NAMES))
+        for c in chains:
+            p[c] = MIRROR[c]
+        perms.append(p)
+    return tuple(perms)
+
+
+LEG_SWAPS = _leg_swaps()
+
+
+def joint_weights(joints_cam: np.ndarray, dog_bone_lengths: np.ndarray | None) -> np.ndarray:
+    """W1 x W2 (F, 43) for predicted joints (F, 43, 3) and the dog's (42,) bone lengths (None: W1 alone)."""
+    if dog_bone_lengths is None:
+        return np.tile(W1, (len(joints_cam), 1))
     dev = np.abs(dog_bone_lengths - bone_lengths(joints_cam)) / np.maximum(dog_bone_lengths, 1e-4)
     w2 = np.ones(joints_cam.shape[:2])
-    w2[:, 1:] = np.clip(1.0 - np.nan_to_num(dev, nan=1.0), 0.0, 1.0)
+    w2[:, 1:] = np.clip(1.0 / np.maximum(np.nan_to_num(dev, nan=np.inf), 1e-6), 0.0, 1.0)
     return W1 * w2
 
 
@@ -136,8 +164,9 @@ class PriorFitter:
         return torch.from_numpy(centres.astype(np.float32))
 
     def pose(self, leaves: dict, R: torch.Tensor, T: torch.Tensor, dt: torch.Tensor | None = None):
-        """Leaf latents, root rotations (B, 3, 3), root positions (B, 3), shoulder translation changes
-        (B, len(PRIOR_TRANSLATIONS), 3) -> (joints (B, 43, 3), local rotations (B, 43, 3, 3), translations (B, 43, 3),
+        """Leaf latents, root rotations (B, 3, 3), root positions (B, 3), free shoulder parameters
+        (B, len(PRIOR_TRANSLATIONS), 3), added to the prior's shoulder translations as SHOULDER_SLIDE_M x tanh
+        (a shoulder blade slides a few cm; unbounded, noisy joints drag it anywhere) -> (joints (B, 43, 3), local rotations (B, 43, 3, 3), translations (B, 43, 3),
         transforms (B, 43, 4, 4))."""
         feats = self.dec.features(leaves)
         B = feats.shape[0]
@@ -146,7 +175,7 @@ class PriorFitter:
         rot[:, 0] = R
         trans = torch.zeros(B, 43, 3)
         shoulder = feats[:, self.n_rot:].reshape(B, -1, 3)
-        trans[:, self.tr_idx] = shoulder if dt is None else shoulder + dt
+        trans[:, self.tr_idx] = shoulder if dt is None else shoulder + SHOULDER_SLIDE_M * torch.tanh(dt)
         joints, transforms = forward_kinematics_matrices_torch(self.offsets, rot, T, trans)
         return joints, rot, trans, transforms
 
@@ -154,8 +183,10 @@ class PriorFitter:
         """(B, 43, 4, 4) -> the skinned vertex subset (B, Vs, 3), camera frame."""
         return linear_blend_skinning_torch(self.v_rest, self.v_weights, transforms, self.rest_joints)
 
-    def _loss(self, joints, target, uv, w, cam, prev=None):
-        """Per-frame Eq. 1 value (B,): weighted mean 3D distance + lambda * weighted mean 2D distance (m)."""
+    def _loss(self, joints, target, uv, w, cam, prev=None, chain=False):
+        """Per-frame Eq. 1 value (B,): weighted mean 3D distance + lambda * weighted mean 2D distance (m).
+        With cfg.temporal: + temporal * mean joint distance to `prev` (B, 43, 3) (warm start), or, with
+        chain (the B rows are consecutive frames), to the row before."""
         fx, fy, cx, cy = cam
         d3 = torch.sqrt(((joints - target) ** 2).sum(-1) + 1e-6)
         z = joints[..., 2].clamp_min(0.05)
@@ -164,8 +195,11 @@ class PriorFitter:
         d2 = torch.sqrt((((proj - uv) * scale) ** 2).sum(-1) + 1e-6)
         wsum = w.sum(-1)
         loss = (w * d3).sum(-1) / wsum + self.cfg.lambda_2d * (w * d2).sum(-1) / wsum
-        if prev is not None and self.cfg.temporal > 0:
+        if self.cfg.temporal > 0 and prev is not None:
             loss = loss + self.cfg.temporal * torch.sqrt(((joints - prev) ** 2).sum(-1) + 1e-6).mean(-1)
+        elif self.cfg.temporal > 0 and chain and len(joints) > 1:
+            step = torch.sqrt(((joints[1:] - joints[:-1]) ** 2).sum(-1) + 1e-6).mean(-1)
+            loss = loss + self.cfg.temporal * torch.cat([step[:1] * 0, step])
         return loss
 
     def _adam(self, params, closure, iters):
@@ -176,16 +210,28 @@ class PriorFitter:
             loss.sum().backward()
             opt.step()
 
-    def init_root(self, target: np.ndarray, w: np.ndarray):
-        """Stage 1 for B frames: best candidate and its best rotation about the predicted root.
-        -> (root latents (B, 3), root rotations (B, 3, 3))."""
+    def candidate_errors(self, target: np.ndarray, w: np.ndarray):
+        """Stage 1's search: every k-means candidate posed by its best rotation about the predicted root
+        (weighted Kabsch, translation fixed). -> (rotations (B, C, 3, 3), weighted mean errors (B, C) m)."""
         src = self.cand_local                                            # (C, 43, 3) about the root
         dst = target - target[:, :1]                                     # (B, 43, 3)
         R = best_rotation(np.einsum("bj,cjx,bjy->bcxy", w, src, dst))   # (B, C, 3, 3)
         posed = np.einsum("bcxy,cjy->bcjx", R, src)
-        err = (w[:, None] * np.linalg.norm(posed - dst[:, None], axis=-1)).sum(-1)      # (B, C)
+        err = (w[:, None] * np.linalg.norm(posed - dst[:, None], axis=-1)).sum(-1) / w.sum(-1)[:, None]
+        return R, err
+
+    def init_root(self, target: np.ndarray, w: np.ndarray):
+        """Stage 1 for B frames: the best candidate and its rotation -> (root latents (B, 3), rotations (B, 3, 3))."""
+        R, err = self.candidate_errors(target, w)
         best = err.argmin(1)
         return self.candidates[best].clone(), torch.from_numpy(R[np.arange(len(best)), best].astype(np.float32))
+
+    def choose_leg_order(self, target: np.ndarray) -> np.ndarray:
+        """The network often exchanges the left and right legs. For each frame (B, 43, 3), the permutation
+        of LEG_SWAPS under which the best stage-1 candidate fits best -> (B,) indices into LEG_SWAPS."""
+        errs = [self.candidate_errors(target[:, p], joint_weights(target[:, p], self.bone_lengths))[1].min(1)
+                for p in LEG_SWAPS]
+        return np.argmin(np.stack(errs, 1), 1)
 
     def fit_batch(self, target, uv, w, cam, init=None, prev=None, match=None, iters=None):
         """Stages 1-3 (or only 3 from `init`) for B frames at once -> (state dict, Eq. 1 loss (B,)).
@@ -220,7 +266,7 @@ class PriorFitter:
 
         def stage3():
             joints, _, _, transforms = self.pose(leaves, R0 @ rotvec_to_matrix_torch(omega), T, dt)
-            loss = self._loss(joints, target_t, uv_t, w_t, cam, prev_t)
+            loss = self._loss(joints, target_t, uv_t, w_t, cam, prev_t, chain=True)
             if match is not None:
                 loss = loss + self.cfg.mesh_weight * self._mesh_term(transforms, *match)
             return loss
@@ -283,7 +329,16 @@ class PriorFitter:
         from ..body.rotations import matrix_to_quat
         F = len(joints_cam)
         flagged = bad_frames(joints_cam)
-        w = joint_weights(np.nan_to_num(joints_cam), self.bone_lengths) if weights is None else weights
+        if self.cfg.leg_swap_check:
+            order = np.zeros(F, np.int64)
+            order[~flagged] = self.choose_leg_order(joints_cam[~flagged])
+            perms = np.stack(LEG_SWAPS)[order]                               # (F, 43)
+            joints_cam = np.take_along_axis(joints_cam, perms[..., None], 1)
+            uv = np.take_along_axis(uv, perms[..., None], 1)
+        if weights is None:
+            w = joint_weights(np.nan_to_num(joints_cam), self.bone_lengths if self.cfg.bone_weights else None)
+        else:
+            w = weights
         out_j = np.full((F, 43, 3), np.nan)
         out_q = np.full((F, 43, 4), np.nan)
         out_t = np.full((F, 43, 3), np.nan)
@@ -297,6 +352,8 @@ class PriorFitter:
             out_l[idx] = loss
 
         if not self.cfg.warm_start:
+            if self.cfg.temporal > 0:
+                batch = max(batch, len(good))          # the temporal term couples the whole sequence
             for k in range(0, len(good), batch):
                 idx = good[k:k + batch]
                 state, loss = self.fit_batch(joints_cam[idx], uv[idx], w[idx], cam)
@@ -317,7 +374,10 @@ class PriorFitter:
                 if state is not None:                 # previous solution, moved with the predicted root
                     init = dict(state, T=state["T"] + torch.from_numpy((joints_cam[f, 0] - last_root).astype(np.float32)))
                 prev = None if state is None else state["joints"].numpy()
-                state, loss = self.fit_batch(joints_cam[sl], uv[sl], w[sl], cam, init=init, prev=prev)
+                new, loss = self.fit_batch(joints_cam[sl], uv[sl], w[sl], cam, init=init, prev=prev)
+                if init is not None and loss[0] > self.cfg.warm_restart * last_loss:
+                    new, loss = self.fit_batch(joints_cam[sl], uv[sl], w[sl], cam)   # lost track: start cold
+                state, last_loss = new, loss[0]
                 if clouds is not None:
                     state, loss = self.refine_with_mesh(state, joints_cam[sl], uv[sl], w[sl], cam, [clouds[f]])
                 last_root = joints_cam[f, 0]

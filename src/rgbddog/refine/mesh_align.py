@@ -35,7 +35,8 @@ def depth_cloud(depth_m: np.ndarray, mask: np.ndarray, cam, crop=None, max_point
     dx = P[1:-1, 2:] - P[1:-1, :-2]
     dy = P[2:, 1:-1] - P[:-2, 1:-1]
     n = np.cross(dx, dy)
-    ok = np.isfinite(n).all(-1) & (np.abs(dx[..., 2]) < 0.05) & (np.abs(dy[..., 2]) < 0.05)
+    ok = (np.isfinite(n).all(-1) & np.isfinite(P[1:-1, 1:-1]).all(-1)
+          & (np.abs(dx[..., 2]) < 0.05) & (np.abs(dy[..., 2]) < 0.05))
     pts, nrm = P[1:-1, 1:-1][ok], n[ok]
     nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)
     nrm = np.where(((nrm * pts).sum(-1) > 0)[:, None], -nrm, nrm)        # face the camera

@@ -3,7 +3,11 @@
 Each bone's length is taken over the whole sequence (the median over usable frames, which ignores the
 frames where the network misplaced a joint), the first 4 coefficients of the PCA shape model are fitted
 to those lengths, and the model's neutral mesh and skeleton are held for the sequence.
-Metres; joints in any frame (lengths do not depend on it).
+
+Predicted single bones are noisy (median error about 30% of a bone on our test split, more for the
+short tail segments), so the fit matches the summed length of each body part (tail, legs, neck and
+head, spine) first and the single bones with a lower weight: this measured better than fitting the
+bones alone (docs/prior.md). Metres; joints in any frame (lengths do not depend on it).
 """
 from __future__ import annotations
 
@@ -11,8 +15,19 @@ import numpy as np
 
 from ..body.dog import Dog
 from ..body.shape_model import ShapeModel
-from ..body.skeleton import bone_lengths
+from scipy.optimize import least_squares
+
+from ..body.skeleton import JOINT_NAMES, bone_lengths
 from ..errors import InputError
+
+_LEG = ("Arm", "Forearm", "Wrist", "Hand", "Finger", "Leg", "LowerLeg", "Ankle", "Foot", "Toe")
+#: bones (indexed by their child joint - 1) summed per body part
+PART_BONES = {
+    "tail": [j - 1 for j, n in enumerate(JOINT_NAMES) if n.startswith("tail")],
+    "legs": [j - 1 for j, n in enumerate(JOINT_NAMES) if n[0] in "lr" and n[1:] in _LEG],
+    "neck_head": [j - 1 for j, n in enumerate(JOINT_NAMES) if n.startswith("neck") or n in ("head", "nose")],
+    "spine": [j - 1 for j, n in enumerate(JOINT_NAMES) if n.startswith("spine")],
+}
 
 
 def sequence_bone_lengths(joints: np.ndarray, usable: np.ndarray | None = None) -> np.ndarray:
@@ -28,5 +43,25 @@ def sequence_bone_lengths(joints: np.ndarray, usable: np.ndarray | None = None) 
 def estimate_dog(model: ShapeModel, joints: np.ndarray, usable: np.ndarray | None = None, k: int = 4,
                  name: str = "estimated_dog") -> tuple[Dog, np.ndarray]:
     """Predicted joints (F, 43, 3) -> (the shape model's dog with those bone lengths, its k coefficients)."""
-    coeffs = model.fit_bone_lengths(sequence_bone_lengths(joints, usable), k=k)
+    coeffs = fit_part_lengths(model, sequence_bone_lengths(joints, usable), k=k)
     return model.dog(coeffs, name), coeffs
+
+
+def fit_part_lengths(model: ShapeModel, bone_lengths: np.ndarray, k: int = 4, bone_weight: float = 0.3,
+                     prior: float = 0.01) -> np.ndarray:
+    """First k shape coefficients matching (42,) bone lengths (NaN = unknown): relative errors of the
+    part totals, plus bone_weight x the single bones' errors over the mean bone, plus a pull to the mean."""
+    target = np.asarray(bone_lengths, dtype=np.float64)
+    ok = np.isfinite(target) & (target > 1e-4)
+    parts = [np.intersect1d(b, np.flatnonzero(ok)) for b in PART_BONES.values()]
+    parts = [b for b in parts if len(b)]
+    if ok.sum() < k:
+        raise InputError(f"need at least {k} measured bones to estimate the dog's shape, got {int(ok.sum())}")
+    norm = target[ok].mean()
+
+    def residual(c):
+        lengths = np.linalg.norm(model.offsets(c)[1:], axis=1)
+        part = [(lengths[b].sum() - target[b].sum()) / target[b].sum() for b in parts]
+        return np.concatenate([part, bone_weight * (lengths[ok] - target[ok]) / norm, np.sqrt(prior) * c])
+
+    return least_squares(residual, np.zeros(k), method="lm").x

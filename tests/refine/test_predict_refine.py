@@ -1,0 +1,53 @@
+"""predict --refine end to end on the bundled held-out sample, with the shipped prior and shape model."""
+import json
+
+import numpy as np
+
+from rgbddog.cli import DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL, main
+from rgbddog.io.bvh import read_bvh
+from rgbddog.io.joints_csv import read_gt, read_joints3d, read_table
+
+
+def _pa_mpjpe(pred_dir, gt_path):
+    from rgbddog.eval.metrics import metrics_3d
+    f, j, _ = read_joints3d(pred_dir / "joints3d.csv")
+    fg, _, jg, _ = read_gt(gt_path)
+    return metrics_3d(j, jg[np.searchsorted(fg, f)])["PA-MPJPE"]["All"]
+
+
+def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
+    assert DEFAULT_PRIOR.stat().st_size < 5e6 and DEFAULT_SHAPE_MODEL.stat().st_size < 8e6
+    net, ref = tmp_path / "net", tmp_path / "ref"
+    main(["predict", str(recording), "--out", str(net), "--refine", "none", "--no-overlays"])
+    main(["predict", str(recording), "--out", str(ref), "--refine", "prior+mesh", "--no-overlays"])
+    out = capsys.readouterr().out
+    assert "skeleton.bvh" in out and "meshes/ (8 OBJ)" in out
+    m = read_bvh(ref / "skeleton.bvh")
+    assert m.quats.shape == (8, 43, 4) and np.isfinite(m.root_pos).all()
+    assert len(list((ref / "meshes").glob("*.obj"))) == 8
+    shape = json.loads((ref / "shape.json").read_text())
+    assert shape["shape"] == "estimate" and len(shape["coefficients"]) == 4
+    t = read_table(ref / "joints3d.csv", ["frame"], ("x", "y", "z", "score"))
+    assert (t["flagged"] == 0).all() and (t["fit_loss"] > 0).all() and (t["fit_loss"] < 0.2).all()
+    main(["evaluate", "--pred", str(ref), "--gt", str(recording / "gt.csv")])
+    table = capsys.readouterr().out
+    assert "network" in table and "refined" in table
+    assert set(json.loads((ref / "metrics.json").read_text())) >= {"metrics", "network"}
+    e_net, e_ref = _pa_mpjpe(net, recording / "gt.csv"), _pa_mpjpe(ref, recording / "gt.csv")
+    print(f"corgi sample PA-MPJPE: network {e_net:.3f}, prior+mesh {e_ref:.3f}")
+    assert e_ref < e_net + 0.02
+
+
+def test_refine_known_shape_and_bad_shape(recording, tmp_path, capsys):
+    import pytest
+    main(["predict", str(recording), "--out", str(tmp_path / "k"), "--shape", "corgi", "--no-overlays",
+          "--no-meshes", "--warm-start", "--temporal", "0.5"])
+    assert json.loads((tmp_path / "k" / "shape.json").read_text())["coefficients"] is None
+    with pytest.raises(SystemExit) as e:
+        main(["predict", str(recording), "--out", str(tmp_path / "bad"), "--shape", "wolfhound"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "unknown breed" in err and not (tmp_path / "bad").exists()
+    (tmp_path / "p.npz").write_bytes(b"junk")
+    with pytest.raises(SystemExit) as e:
+        main(["predict", str(recording), "--out", str(tmp_path / "bad2"), "--prior", str(tmp_path / "p.npz")])
+    assert e.value.code == 2 and "prior" in capsys.readouterr().err and not (tmp_path / "bad2").exists()
