@@ -21,8 +21,12 @@ import torch
 
 def rbf(a: torch.Tensor, b: torch.Tensor, log_len: torch.Tensor, log_var: torch.Tensor) -> torch.Tensor:
     """(N, q), (M, q) -> (N, M) kernel exp(log_var) * exp(-|a - b|^2 / (2 exp(log_len)^2)).
-    Squared distances by |a|^2 + |b|^2 - 2 a.b (torch.cdist's backward is many times slower)."""
-    d2 = ((a * a).sum(-1, keepdim=True) + (b * b).sum(-1) - 2.0 * a @ b.T).clamp_min(0.0)
+    torch.cdist's backward is many times slower, so: a Gram matrix (b is a) from explicit differences
+    (exact, symmetric, zero diagonal: its Cholesky needs that in float32), others by |a|^2 + |b|^2 - 2 a.b."""
+    if a is b:
+        d2 = (a[:, None] - a[None]).pow(2).sum(-1)
+    else:
+        d2 = ((a * a).sum(-1, keepdim=True) + (b * b).sum(-1) - 2.0 * a @ b.T).clamp_min(0.0)
     return torch.exp(log_var) * torch.exp(-0.5 * d2 / torch.exp(2 * log_len))
 
 
