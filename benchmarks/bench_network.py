@@ -38,10 +38,16 @@ def occlude(inputs: np.ndarray, rng, side_frac=75 / 256) -> np.ndarray:
     return x
 
 
-def accuracy(model, arrays, occluded: bool, flip: bool = False):
+def network_maps(model, arrays, occluded: bool, flip: bool = False):
+    """Shard arrays -> (last-stack maps, Samples, network inputs), optionally with the occluding square."""
     s = prepare(arrays, model.cfg)
     inputs = occlude(s.inputs, np.random.default_rng(0)) if occluded else s.inputs
     maps = np.concatenate([predict_maps(model, inputs[k:k + 64], flip=flip) for k in range(0, len(inputs), 64)])
+    return maps, s, inputs
+
+
+def accuracy(model, arrays, occluded: bool, flip: bool = False):
+    maps, s, _ = network_maps(model, arrays, occluded, flip)
     area = arrays["mask"].sum((1, 2)) / arrays["crop"][:, 0] ** 2          # dog pixels in the full image
     out = {}
     for name, decode in DECODERS.items():

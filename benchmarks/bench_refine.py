@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_network import occlude  # noqa: E402
+from bench_network import network_maps  # noqa: E402
 
 from rgbddog.body.dog import make_dog  # noqa: E402
 from rgbddog.body.shape_model import ShapeModel  # noqa: E402
@@ -37,9 +37,8 @@ from rgbddog.cli import DEFAULT_MODEL, DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL  # noq
 from rgbddog.data.dataset import _dog_params, load_split  # noqa: E402
 from rgbddog.eval.metrics import format_table, metrics_3d  # noqa: E402
 from rgbddog.net.decode import DECODERS  # noqa: E402
-from rgbddog.net.infer import predict_maps  # noqa: E402
 from rgbddog.net.model import load_model  # noqa: E402
-from rgbddog.net.train import prepare, to_camera  # noqa: E402
+from rgbddog.net.train import to_camera  # noqa: E402
 from rgbddog.prior.pose_prior import load_prior  # noqa: E402
 from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames  # noqa: E402
 from rgbddog.refine.mesh_align import depth_cloud  # noqa: E402
@@ -50,9 +49,7 @@ VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "pr
 
 
 def network(model, arrays, occluded):
-    s = prepare(arrays, model.cfg)
-    inputs = occlude(s.inputs, np.random.default_rng(0)) if occluded else s.inputs
-    maps = np.concatenate([predict_maps(model, inputs[k:k + 64], flip=True) for k in range(0, len(inputs), 64)])
+    maps, s, inputs = network_maps(model, arrays, occluded, flip=True)
     j_in, _ = DECODERS["soft"](maps, model.cfg.input_size)
     cam, uv = to_camera(j_in, s, np.arange(len(j_in)), model.cfg)
     mask = inputs[:, -1] > 0                       # the occluder removes depth pixels too

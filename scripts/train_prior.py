@@ -8,6 +8,7 @@ ablation on the test split measures the prior on motion and dogs it never saw. R
 cached under --work (one npz per clip and dog), so a killed run resumes where it stopped.
 """
 import argparse
+import functools
 import json
 import time
 from pathlib import Path
@@ -27,6 +28,7 @@ TRAIN_CLIPS = ("dog_run00", "dog_run02", "dog_walk00", "dog_walk01", "dog_walk02
 DOGS = ("beagle", "labrador", "dachshund", "great_dane", "random:3")
 
 
+@functools.cache
 def dog_of(name):
     return make_dog(random_params(int(name.split(":")[1])) if name.startswith("random:") else load_params(name))
 
@@ -53,22 +55,18 @@ def main():
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    dogs = {}
     motions = []
     for i, clip in enumerate(TRAIN_CLIPS):       # each clip on one dog, the dogs in turn
         name = DOGS[i % len(DOGS)]
-        dogs.setdefault(name, None)
 
         def make(clip=clip, name=name):
-            dogs[name] = dogs[name] or dog_of(name)
-            return retarget_capture(load_joint_positions(Path(args.mocap_dir) / f"{clip}_joint_pos.txt"), dogs[name])[0]
+            return retarget_capture(load_joint_positions(Path(args.mocap_dir) / f"{clip}_joint_pos.txt"), dog_of(name))[0]
         motions.append(cached_motion(work / f"{clip}__{name.replace(':', '')}.npz", make))
         print(f"[{time.time() - t0:5.0f} s] capture {clip} on {name}: {motions[-1].num_frames} frames", flush=True)
     for j, action in enumerate(ACTIONS):
         for k, name in enumerate(DOGS[:3]):
             def make(action=action, name=name, seed=10 * j + k):
-                dogs[name] = dogs.get(name) or dog_of(name)
-                return generate(dogs[name], ActionSpec(action, args.seconds, seed=seed))[0]
+                return generate(dog_of(name), ActionSpec(action, args.seconds, seed=seed))[0]
             motions.append(cached_motion(work / f"{action}__{name.replace(':', '')}.npz", make))
         print(f"[{time.time() - t0:5.0f} s] action {action} on {', '.join(DOGS[:3])}", flush=True)
     frames = sum(m.num_frames for m in motions)

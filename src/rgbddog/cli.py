@@ -408,6 +408,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
             from .body.params import load_params
             load_params(shape)
     out = Path(out_dir)
+    by_frame = {f.frame: f for f in files}
     bar, update = _progress_bar("frames")
     with bar:
         pred = predict_frames(model, cam, files, decoder, flip=flip, progress=update)
@@ -421,7 +422,6 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
         K = (cam.fx, cam.fy, cam.cx, cam.cy)
         clouds = None
         if refine_mode == "prior+mesh":
-            by_frame = {f.frame: f for f in files}
             clouds = []
             for fr in pred.frames:
                 d = read_depth_png(by_frame[fr].depth)
@@ -446,7 +446,6 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
     write_joints3d(out / "joints3d.csv", pred.frames, joints, pred.score, extra)
     write_joints2d(out / "joints2d.csv", pred.frames, uv, pred.score, pred.mask_area)
     if overlays:
-        by_frame = {f.frame: f for f in files}
         for k, fr in enumerate(pred.frames):
             png = overlay_png(read_depth_png(by_frame[fr].depth), uv[k])
             atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: fh.write(png))

@@ -65,11 +65,10 @@ class FitConfig:
 @dataclass(frozen=True)
 class FitResult:
     """Per frame (F): joints (F, 43, 3) camera frame m; local rotations (F, 43, 4) with quats[:, 0] the root's
-    rotation body -> camera; root_pos (F, 3); translations (F, 43, 3); loss (F,) weighted mean joint
+    rotation body -> camera (the root's position is joints_cam[:, 0]); translations (F, 43, 3); loss (F,) weighted mean joint
     distance (m, the Eq. 1 value); flagged (F,) frames not fitted (NaN / collapsed input)."""
     joints_cam: np.ndarray
     quats: np.ndarray
-    root_pos: np.ndarray
     translations: np.ndarray
     loss: np.ndarray
     flagged: np.ndarray
@@ -257,11 +256,9 @@ class PriorFitter:
             iters = self.cfg.iters_warm if iters is None else iters
         omega = torch.zeros(B, 3, requires_grad=True)
         T = T.clone().requires_grad_(True)
-        dt = torch.zeros(B, len(PRIOR_TRANSLATIONS), 3, requires_grad=True)
+        dt = (torch.zeros(B, len(PRIOR_TRANSLATIONS), 3) if init is None else init["dt"].clone()).requires_grad_(True)
         for v in leaves.values():
             v.requires_grad_(True)
-        if init is not None and "dt" in init:
-            dt = init["dt"].clone().requires_grad_(True)
         prev_t = None if prev is None else torch.from_numpy(np.asarray(prev, np.float32))
 
         def stage3():
@@ -365,7 +362,7 @@ class PriorFitter:
                     progress(min(k + batch, len(good)), len(good))
         else:
             state = None
-            for n, f in enumerate(range(F)):
+            for f in range(F):
                 if flagged[f]:
                     state = None                      # the next good frame starts cold
                     continue
@@ -383,5 +380,5 @@ class PriorFitter:
                 last_root = joints_cam[f, 0]
                 store([f], state, loss)
                 if progress:
-                    progress(n + 1, F)
-        return FitResult(out_j, out_q, out_j[:, 0].copy(), out_t, out_l, flagged)
+                    progress(f + 1, F)
+        return FitResult(out_j, out_q, out_t, out_l, flagged)

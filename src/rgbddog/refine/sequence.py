@@ -14,7 +14,7 @@ import numpy as np
 
 from ..body.dog import Dog, make_dog
 from ..body.params import load_params
-from ..body.rotations import quat_multiply
+from ..body.rotations import matrix_to_quat, quat_multiply
 from ..body.shape_model import ShapeModel
 from ..errors import InputError
 from ..io.bvh import Motion, write_bvh
@@ -24,7 +24,6 @@ from .shape import estimate_dog
 
 REFINE_MODES = ("none", "prior", "prior+mesh")
 CAM_TO_BVH = np.diag([1.0, -1.0, -1.0])          # 180 degrees about x
-_CAM_TO_BVH_QUAT = np.array([0.0, 1.0, 0.0, 0.0])
 
 
 def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path) -> tuple[Dog, np.ndarray | None]:
@@ -62,8 +61,8 @@ def write_skeleton_bvh(path: Path, dog: Dog, fit: FitResult, frame_time: float) 
     """The fitted skeleton as BVH (y-up, see the module doc); flagged frames repeat the previous pose."""
     ok = ~fit.flagged
     q = _filled(fit.quats, ok, dog.neutral_quats)
-    q[:, 0] = quat_multiply(np.broadcast_to(_CAM_TO_BVH_QUAT, q[:, 0].shape), q[:, 0])
-    root = _filled(fit.root_pos, ok, np.zeros(3)) @ CAM_TO_BVH.T
+    q[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(CAM_TO_BVH), q[:, 0].shape), q[:, 0])
+    root = _filled(fit.joints_cam[:, 0], ok, np.zeros(3)) @ CAM_TO_BVH.T
     t = _filled(fit.translations, ok, np.zeros((43, 3)))
     write_bvh(path, Motion(dog.offsets, q, root, t, frame_time))
 
@@ -73,7 +72,7 @@ def write_meshes(out_dir: Path, dog: Dog, fit: FitResult, frames: np.ndarray) ->
     from ..io.export import obj_text
     n = 0
     for k in np.flatnonzero(~fit.flagged):
-        verts = dog.pose(fit.quats[k:k + 1], fit.root_pos[k:k + 1], fit.translations[k:k + 1])[0]
+        verts = dog.pose(fit.quats[k:k + 1], fit.joints_cam[k:k + 1, 0], fit.translations[k:k + 1])[0]
         atomic_write_text(out_dir / f"{int(frames[k]):06d}.obj", obj_text(verts, dog.faces))
         n += 1
     return n
