@@ -344,16 +344,23 @@ DEFAULT_REFINE = "prior+mesh"   # the best measured refinement (docs/prior.md)
 @click.option("--minutes", type=float, default=0.0, help="Stop with a checkpoint after this long (0 = no limit).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--device", default="auto", show_default=True, help="auto (CUDA if present), cpu, cuda:0 ...")
-def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, seed, device):
+@click.option("--warmup-steps", type=int, default=200, show_default=True)
+@click.option("--coord-weight", type=float, default=0.0, show_default=True,
+              help="Weight of the local soft-argmax L1 added to the heatmap MSE (0 = the paper's loss alone).")
+@click.option("--init-from", type=click.Path(dir_okay=False), default="",
+              help="Start a new run from these weights (fine-tuning); the schedule starts at step 0.")
+def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, seed, device, warmup_steps, coord_weight,
+              init_from):
     """Train the stacked hourglass on a dataset; resumable (kill, rerun, it continues). Several GPUs:
     torchrun --nproc_per_node N -m rgbddog.net.train --data ... --out ..."""
     from .net.model import HourglassConfig
     from .net.train import TrainConfig, train
     HourglassConfig.named(model_name)
-    if steps < 1 or batch_size < 1 or lr <= 0:
-        raise InputError("--steps and --batch-size must be >= 1 and --lr > 0")
+    if steps < 1 or batch_size < 1 or lr <= 0 or warmup_steps < 0 or coord_weight < 0:
+        raise InputError("--steps and --batch-size must be >= 1, --lr > 0, --warmup-steps and --coord-weight >= 0")
     path = train(TrainConfig(data=data_dir, out=out_dir, model=model_name, steps=steps, batch_size=batch_size,
-                             lr=lr, minutes=minutes, seed=seed, device=device))
+                             lr=lr, minutes=minutes, seed=seed, device=device, warmup_steps=warmup_steps,
+                             coord_weight=coord_weight, init_from=init_from))
     click.echo(f"wrote {path}")
 
 

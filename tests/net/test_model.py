@@ -36,3 +36,26 @@ def test_save_and_load_round_trip(tmp_path):
                                                                           back.state_dict().values()))
     with pytest.raises(InputError, match="not found"):
         load_model(tmp_path / "missing.safetensors")
+
+
+def test_coordinate_loss_is_zero_on_exact_maps_and_has_gradients():
+    import numpy as np
+
+    from rgbddog.data.targets import heatmaps
+    from rgbddog.net.decode import decode_soft
+    from rgbddog.net.model import stacked_coord_l1
+
+    rng = np.random.default_rng(0)
+    joints_in = rng.uniform(20, 108, (2, 43, 3)).astype(np.float32)
+    maps = heatmaps(joints_in, 128, 32, mirror_peak=0.0)
+    exact = torch.from_numpy(maps).requires_grad_(True)
+    # a Gaussian drawn at sub-pixel positions: the local centroid reads them back to ~0.1 map pixel
+    assert stacked_coord_l1([exact], torch.from_numpy(joints_in), 128).item() < 0.25
+    shifted = torch.from_numpy(heatmaps(joints_in + 6.0, 128, 32, mirror_peak=0.0)).requires_grad_(True)
+    loss = stacked_coord_l1([shifted], torch.from_numpy(joints_in), 128)
+    assert loss.item() > 2.0
+    loss.backward()
+    assert shifted.grad.abs().sum() > 0
+    # the loss reads what decode_soft reads
+    j_dec, _ = decode_soft(maps, 128, pair_px=0.0)
+    assert np.abs(j_dec - joints_in).mean() < 0.5

@@ -31,7 +31,8 @@ from ..errors import InputError
 ROOT_RANGE_MM = 8000.0
 OFFSET_RANGE_MM = 2000.0
 PLANES = ("xy", "yz", "xz")
-_AXES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}
+# per plane: the axes along its columns and rows
+PLANE_AXES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,7 @@ def heatmaps(j256: np.ndarray, input_size: int = 256, heatmap_size: int = 64, si
     sym = MIRROR != np.arange(NUM_JOINTS)
     planes = []
     for plane in PLANES:
-        a, b = _AXES[plane]
+        a, b = PLANE_AXES[plane]
         own = prof[..., :, b, :, None] * prof[..., :, a, None, :]     # rows along b, columns along a
         own[..., sym, :, :] = np.maximum(own[..., sym, :, :], own[..., MIRROR[sym], :, :] * mirror_peak)
         planes.append(own)

@@ -57,17 +57,31 @@ def _quarter_offset(maps, rows, cols):
     return cols + dc, rows + dr
 
 
-def _soft_offset(maps, rows, cols, radius):
-    """Centroid of max(map, 0) within the window around each peak -> (col, row) sub-pixel."""
+def local_centroid(maps: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, radius: int):
+    """Centroid of max(map, 0) in the (2r+1)^2 window round given peaks, differentiable in the maps
+    (training uses it for the coordinate loss, so it learns what `decode_soft` reads).
+
+    maps (..., H, W); rows, cols (...) integer peak positions -> (col, row) (...) sub-pixel, the
+    peak itself where the window holds no positive value."""
     H, W = maps.shape[-2:]
-    win = _window_around(rows, cols, H, W, radius)
-    w = np.where(win, np.maximum(maps, 0.0), 0.0)
-    total = w.sum((-2, -1))
-    safe = np.maximum(total, 1e-12)
-    col = (w.sum(-2) * np.arange(W)).sum(-1) / safe
-    row = (w.sum(-1) * np.arange(H)).sum(-1) / safe
+    d = torch.arange(-radius, radius + 1, device=maps.device)
+    r = rows[..., None] + d                                       # (..., 2r+1)
+    c = cols[..., None] + d
+    inside = ((r >= 0) & (r < H))[..., :, None] & ((c >= 0) & (c < W))[..., None, :]
+    flat_idx = (r.clamp(0, H - 1)[..., :, None] * W + c.clamp(0, W - 1)[..., None, :]).flatten(-2)
+    w = torch.gather(maps.flatten(-2), -1, flat_idx).clamp(min=0) * inside.flatten(-2)
+    total = w.sum(-1)
+    safe = total.clamp(min=1e-12)
+    col = (w * c[..., None, :].expand(*c.shape, c.shape[-1]).flatten(-2)).sum(-1) / safe
+    row = (w * r[..., :, None].expand(*r.shape, r.shape[-1]).flatten(-2)).sum(-1) / safe
     ok = total > 1e-12
-    return np.where(ok, col, cols), np.where(ok, row, rows)
+    return torch.where(ok, col, cols.to(col.dtype)), torch.where(ok, row, rows.to(row.dtype))
+
+
+def _soft_offset(maps, rows, cols, radius):
+    """numpy wrapper of `local_centroid` -> (col, row) sub-pixel."""
+    c, r = local_centroid(torch.from_numpy(maps), torch.from_numpy(rows), torch.from_numpy(cols), radius)
+    return c.numpy(), r.numpy()
 
 
 def _combine(cols, rows, vals, weighted: bool):

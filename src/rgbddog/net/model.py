@@ -20,7 +20,9 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ..body.skeleton import NUM_JOINTS
+from ..data.targets import PLANE_AXES, PLANES
 from ..errors import InputError
+from .decode import local_centroid
 
 
 @dataclass(frozen=True)
@@ -126,6 +128,26 @@ class StackedHourglass(nn.Module):
 def stacked_mse(outputs: list[torch.Tensor], target: torch.Tensor) -> torch.Tensor:
     """The paper's loss: MSE between the target maps and every stack's maps, summed over stacks."""
     return sum(F.mse_loss(o, target) for o in outputs)
+
+
+def stacked_coord_l1(outputs: list[torch.Tensor], joints_in: torch.Tensor, input_size: int, radius: int = 2) -> torch.Tensor:
+    """Our addition to the paper's loss: mean L1 distance (map pixels) between each map's local
+    soft-argmax (the `decode_soft` centroid round its argmax) and the target joint's two coordinates
+    in that plane, summed over stacks. It trains the sub-pixel position the decoder reads, which the
+    MSE on 32x32 maps barely constrains.
+
+    outputs: list of (B, 3J, H, W); joints_in (B, J, 3) targets in input pixels."""
+    B, C, H, W = outputs[0].shape
+    p = ((joints_in + 0.5) * (W / input_size) - 0.5).clamp(0, W - 1)
+    cols_t = torch.stack([p[..., PLANE_AXES[pl][0]] for pl in PLANES], -1)          # (B, J, 3)
+    rows_t = torch.stack([p[..., PLANE_AXES[pl][1]] for pl in PLANES], -1)
+    loss = 0.0
+    for o in outputs:
+        m = o.float().reshape(B, -1, 3, H, W)
+        idx = m.detach().flatten(-2).argmax(-1)
+        col, row = local_centroid(m, idx // W, idx % W, radius)
+        loss = loss + (col - cols_t).abs().mean() + (row - rows_t).abs().mean()
+    return loss
 
 
 def save_model(model: StackedHourglass, path: str | Path, card: dict | None = None) -> None:

@@ -34,7 +34,7 @@ from ..errors import InputError
 from ..eval.metrics import metrics_3d
 from .decode import decode_soft
 from .infer import fast_bf16, joints_to_camera, predict_maps
-from .model import HourglassConfig, StackedHourglass, save_model, stacked_mse
+from .model import HourglassConfig, StackedHourglass, load_model, save_model, stacked_coord_l1, stacked_mse
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,8 @@ class TrainConfig:
     minutes: float = 0.0              # > 0: stop (with a checkpoint) after this long; rerun to go on
     stop_at_step: int = 0             # > 0: stop (with a checkpoint) at this step; rerun to go on (cluster time limits)
     augment: bool = True
+    coord_weight: float = 0.0         # > 0: add this x the local soft-argmax L1 (map pixels) to the MSE (model.stacked_coord_l1)
+    init_from: str = ""               # weights to start a new run from (fine-tuning); ignored once RUN/ckpt.pt exists
     seed: int = 0
     device: str = "auto"
     bf16: bool = True                 # bf16 autocast where the device has fast bf16 (CPUs with AMX/AVX512-BF16: 2.5x)
@@ -221,6 +223,13 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
             raise InputError(f"checkpoint '{ckpt_path}' is corrupt ({type(e).__name__}): delete it to start over") from None
         if rank == 0:
             log(f"resumed from {ckpt_path} at step {step} ({elapsed / 3600:.2f} h trained)")
+    elif cfg.init_from:
+        start = load_model(cfg.init_from)
+        if start.cfg != mcfg:
+            raise InputError(f"--init-from '{cfg.init_from}' is a different model config than '{cfg.model}'")
+        model.load_state_dict(start.state_dict())
+        if rank == 0:
+            log(f"starting from the weights of {cfg.init_from}")
     ddp_model = model
     if world > 1:
         ddp_model = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device] if "cuda" in device else None)
@@ -248,7 +257,10 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
             group["lr"] = _lr(cfg, step)
         with torch.autocast(device.split(":")[0], dtype=torch.bfloat16, enabled=use_bf16):
             maps = ddp_model(x.to(device, memory_format=torch.channels_last))
-        loss = stacked_mse([m.float() for m in maps], target)
+        maps = [m.float() for m in maps]
+        loss = stacked_mse(maps, target)
+        if cfg.coord_weight > 0:
+            loss = loss + cfg.coord_weight * stacked_coord_l1(maps, j.to(device), mcfg.input_size)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
