@@ -387,8 +387,10 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate written to skeleton.bvh.")
 @click.option("--meshes/--no-meshes", default=True, show_default=True, help="With --refine: write meshes/NNNNNN.obj.")
 @click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
+@click.option("--video", default=None, help="Also write the overlays as a video: a .mp4 (needs rgbddog[video]) or .gif "
+              "file name, relative to --out; frames at --fps.")
 def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refine_mode, shape, prior_path, warm_start,
-                temporal, fps, meshes, overlays):
+                temporal, fps, meshes, overlays, video):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
     with --refine also the fitted skeleton.bvh, meshes/ and shape.json.
 
@@ -402,9 +404,11 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
     from .net.infer import predict_frames
     from .net.model import load_model
     from .render.camera import project
-    from .viz.overlay import overlay_png
+    from .viz.overlay import check_video_path, overlay_image, overlay_png, write_video
     if fps <= 0 or temporal < 0:
         raise InputError("--fps must be > 0 and --temporal >= 0")
+    if video:
+        check_video_path(video)
     cam, files = list_frames(input_path, intrinsics)
     model = load_model(model_path or DEFAULT_MODEL)
     prior = None
@@ -456,12 +460,15 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
         for k, fr in enumerate(pred.frames):
             png = overlay_png(read_depth_png(by_frame[fr].depth), uv[k])
             atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: fh.write(png))
+    if video:
+        write_video(out / video, (overlay_image(read_depth_png(by_frame[fr].depth), uv[k])
+                                  for k, fr in enumerate(pred.frames)), fps)
     if pred.skipped:
         atomic_write_text(out / "skipped.csv", "frame,reason\n" + "".join(
             f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in pred.skipped))
         for fr, r in pred.skipped:
             click.echo(f"skipped frame {fr}: {r}", err=True)
-    written = ["joints3d.csv", "joints2d.csv"] + (["overlays/"] if overlays else [])
+    written = ["joints3d.csv", "joints2d.csv"] + (["overlays/"] if overlays else []) + ([video] if video else [])
     if refine_mode != "none":
         written += ["joints3d_network.csv", "skeleton.bvh", "shape.json"] + ([f"meshes/ ({n_mesh} OBJ)"] if meshes else [])
     click.echo(f"wrote {out}/{', '.join(written)} for {len(pred.frames)} frames"

@@ -23,7 +23,8 @@ def run_ok(args, capsys):
 def test_shipped_model_accuracy(recording, tmp_path, capsys):
     assert DEFAULT_MODEL.is_file() and DEFAULT_MODEL.stat().st_size < 20e6
     pred = tmp_path / "pred"
-    run_ok(["predict", str(recording), "--out", str(pred), "--refine", "none"], capsys)
+    run_ok(["predict", str(recording), "--out", str(pred), "--refine", "none", "--video", "overlay.mp4"], capsys)
+    assert (pred / "overlay.mp4").stat().st_size > 1000 and not list(pred.glob(".*tmp*"))
     header = (pred / "joints3d.csv").read_text().splitlines()[0].split(",")
     assert header[:5] == ["frame", "root_x", "root_y", "root_z", "root_score"] and len(header) == 1 + 43 * 4
     assert len(list((pred / "overlays").glob("*.png"))) == 8
@@ -41,13 +42,16 @@ def test_bad_inputs(recording, tmp_path, capsys):
     Image.fromarray(np.full((424, 512), 90, np.uint8)).save(depth[1])            # an 8-bit image
     Image.fromarray(np.zeros((424, 512), np.uint8)).save(seq / "mask" / depth[2].name)   # an empty mask
     pred = tmp_path / "pred"
-    err = run_ok(["predict", str(seq), "--out", str(pred), "--no-overlays", "--no-meshes"], capsys).err
+    err = run_ok(["predict", str(seq), "--out", str(pred), "--no-overlays", "--no-meshes", "--video", "v.gif"], capsys).err
+    assert Image.open(pred / "v.gif").n_frames == 6
     assert "skipped frame" in err and "16-bit" in err and "empty mask" in err
     rows = (pred / "joints3d.csv").read_text().splitlines()
     assert len(rows) == 1 + 6 and len((pred / "skipped.csv").read_text().splitlines()) == 3
     code, cap = run(["predict", str(depth[1]), "--intrinsics", str(seq / "intrinsics.json"), "--out",
                      str(tmp_path / "p2")], capsys)
     assert code == 2 and "16-bit" in cap.err and "Traceback" not in cap.err and not (tmp_path / "p2").exists()
+    code, cap = run(["predict", str(seq), "--out", str(tmp_path / "p5"), "--video", "v.avi"], capsys)
+    assert code == 2 and ".mp4 or .gif" in cap.err and not (tmp_path / "p5").exists()
     (seq / "intrinsics.json").unlink()
     code, cap = run(["predict", str(seq), "--out", str(tmp_path / "p3")], capsys)
     assert code == 2 and "intrinsics" in cap.err
