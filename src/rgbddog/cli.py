@@ -392,7 +392,7 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
 def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refine_mode, shape, prior_path, warm_start,
                 temporal, fps, meshes, overlays, video):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
-    with --refine also the fitted skeleton.bvh, meshes/ and shape.json.
+    with --refine also the fitted skeleton.bvh, the animated dog animation.glb, meshes/ and shape.json.
 
     INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json) or one
     16-bit depth PNG with --intrinsics. Without masks the dog is found from the depth (floor removal)."""
@@ -428,7 +428,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
         from dataclasses import replace
         from .refine.fit import FitConfig
         from .refine.mesh_align import depth_cloud
-        from .refine.sequence import choose_dog, refine, write_meshes, write_skeleton_bvh
+        from .refine.sequence import choose_dog, refine, write_animation_glb, write_meshes, write_skeleton_bvh
         dog, coeffs = choose_dog(shape, pred.joints_cam, DEFAULT_SHAPE_MODEL)
         K = (cam.fx, cam.fy, cam.cx, cam.cy)
         clouds = None
@@ -447,6 +447,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
         uv = np.where(fit.flagged[:, None, None], pred.uv, project(joints, cam))
         extra = {"fit_loss": fit.loss, "flagged": fit.flagged.astype(int)}
         write_skeleton_bvh(out / "skeleton.bvh", dog, fit, 1.0 / fps)
+        write_animation_glb(out / "animation.glb", dog, fit, 1.0 / fps)
         n_mesh = write_meshes(out / "meshes", dog, fit, pred.frames) if meshes else 0
         atomic_write_text(out / "shape.json", json.dumps({
             "shape": shape, "coefficients": None if coeffs is None else [float(c) for c in coeffs],
@@ -470,7 +471,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
             click.echo(f"skipped frame {fr}: {r}", err=True)
     written = ["joints3d.csv", "joints2d.csv"] + (["overlays/"] if overlays else []) + ([video] if video else [])
     if refine_mode != "none":
-        written += ["joints3d_network.csv", "skeleton.bvh", "shape.json"] + ([f"meshes/ ({n_mesh} OBJ)"] if meshes else [])
+        written += ["joints3d_network.csv", "skeleton.bvh", "animation.glb", "shape.json"] + ([f"meshes/ ({n_mesh} OBJ)"] if meshes else [])
     click.echo(f"wrote {out}/{', '.join(written)} for {len(pred.frames)} frames"
                f"{f' ({len(pred.skipped)} skipped, see skipped.csv)' if pred.skipped else ''}")
 

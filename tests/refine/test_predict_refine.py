@@ -25,6 +25,9 @@ def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
     m = read_bvh(ref / "skeleton.bvh")
     assert m.quats.shape == (8, 43, 4) and np.isfinite(m.root_pos).all()
     assert len(list((ref / "meshes").glob("*.obj"))) == 8
+    data = (ref / "animation.glb").read_bytes()
+    doc = json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])       # the glb's JSON chunk
+    assert doc["accessors"][doc["animations"][0]["samplers"][0]["input"]]["count"] == 8      # 8 frames
     shape = json.loads((ref / "shape.json").read_text())
     assert shape["shape"] == "estimate" and len(shape["coefficients"]) == 4
     t = read_table(ref / "joints3d.csv", ["frame"], ("x", "y", "z", "score"))

@@ -1,10 +1,11 @@
 """Refinement of a predicted sequence, as `rgbddog predict --refine` runs it: choose the dog (estimated
 from the predicted bones, a preset, or a params JSON), fit the pose prior, optionally align the mesh to
-the depth, and export the kinematic skeleton (BVH) and the posed meshes (OBJ per frame).
+the depth, and export the kinematic skeleton (BVH), the animated skinned dog (glTF) and the posed meshes
+(OBJ per frame).
 
 Camera frame: OpenCV axes (x right, y down, z forward), metres. The BVH is y-up (BVH's convention): it is
 the camera frame turned 180 degrees about x (y up, z towards the camera), so a viewer shows the dog
-upright as the camera saw it.
+upright as the camera saw it; the glTF is turned the same way.
 """
 from __future__ import annotations
 
@@ -57,14 +58,26 @@ def _filled(a: np.ndarray, ok: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     return out
 
 
+def _filled_motion(dog: Dog, fit: FitResult):
+    """(quats (F, 43, 4), root positions (F, 3), translations (F, 43, 3)) in the camera frame, flagged
+    frames repeating the previous pose (the neutral stance before the first good frame)."""
+    ok = ~fit.flagged
+    return (_filled(fit.quats, ok, dog.neutral_quats), _filled(fit.joints_cam[:, 0], ok, np.zeros(3)),
+            _filled(fit.translations, ok, np.zeros((43, 3))))
+
+
 def write_skeleton_bvh(path: Path, dog: Dog, fit: FitResult, frame_time: float) -> None:
     """The fitted skeleton as BVH (y-up, see the module doc); flagged frames repeat the previous pose."""
-    ok = ~fit.flagged
-    q = _filled(fit.quats, ok, dog.neutral_quats)
+    q, root, t = _filled_motion(dog, fit)
     q[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(CAM_TO_BVH), q[:, 0].shape), q[:, 0])
-    root = _filled(fit.joints_cam[:, 0], ok, np.zeros(3)) @ CAM_TO_BVH.T
-    t = _filled(fit.translations, ok, np.zeros((43, 3)))
-    write_bvh(path, Motion(dog.offsets, q, root, t, frame_time))
+    write_bvh(path, Motion(dog.offsets, q, root @ CAM_TO_BVH.T, t, frame_time))
+
+
+def write_animation_glb(path: Path, dog: Dog, fit: FitResult, frame_time: float) -> None:
+    """The fitted dog, skinned mesh and skeleton animated over the sequence, as binary glTF (io.gltf)."""
+    from ..io.gltf import write_glb
+    q, root, t = _filled_motion(dog, fit)
+    write_glb(path, dog.vertices_common, dog.faces, dog.weights, dog.offsets, q, root, t, frame_time)
 
 
 def write_meshes(out_dir: Path, dog: Dog, fit: FitResult, frames: np.ndarray) -> int:
