@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/bench_network.py --test-data DATA_DIR [--model FILE] [--speed] [--train-speed]
 
 Accuracy: the network alone on a test dataset (rgbddog dataset generate --config configs/test_cpu.json),
-both decoders, by dog and by motion, in the paper's layout; also with one random occluding
-square of 75/256 of the crop (the supplementary's robustness test).
+both decoders, by dog and by motion, in the paper's layout; with the flip average and the left/right
+side check (`predict`'s default); also with one random occluding square of 75/256 of the crop (the
+supplementary's robustness test).
 Speed: inference frames/s at batch 1 and 16 (network + decoding) and the full per-frame path;
 training images/s of the model configs.
 """
@@ -19,8 +20,8 @@ from rgbddog.data.dataset import load_split
 from rgbddog.eval.metrics import format_table, metrics_2d, metrics_3d
 from rgbddog.net.decode import DECODERS
 from rgbddog.net.model import HourglassConfig, StackedHourglass, load_model, stacked_mse
-from rgbddog.net.infer import predict_maps
-from rgbddog.net.train import prepare, to_camera
+from rgbddog.net.infer import maps_to_camera, predict_maps
+from rgbddog.net.train import prepare
 
 
 def occlude(inputs: np.ndarray, rng, side_frac=75 / 256) -> np.ndarray:
@@ -46,13 +47,13 @@ def network_maps(model, arrays, occluded: bool, flip: bool = False):
     return maps, s, inputs
 
 
-def accuracy(model, arrays, occluded: bool, flip: bool = False):
+def accuracy(model, arrays, occluded: bool, flip: bool = False, side_check: bool = False):
+    """-> ({decoder: (camera joints, pixels)}, Samples, dog pixels per sample)."""
     maps, s, _ = network_maps(model, arrays, occluded, flip)
     area = arrays["mask"].sum((1, 2)) / arrays["crop"][:, 0] ** 2          # dog pixels in the full image
     out = {}
-    for name, decode in DECODERS.items():
-        j_in, _ = decode(maps, model.cfg.input_size)
-        cam, uv = to_camera(j_in, s, np.arange(len(j_in)), model.cfg)
+    for name in DECODERS:
+        cam, uv, _ = maps_to_camera(maps, s.crop, s.ref_depth, s.intrinsics, model.cfg, name, side_check)
         out[name] = (cam, uv)
     return out, s, area
 
@@ -70,8 +71,10 @@ def main():
         arrays = load_split(args.test_data, every=args.every)
         dogs, motions = arrays["dog"].astype(str), arrays["motion"].astype(str)
         print(f"test set: {len(dogs)} samples, dogs {sorted(set(dogs))}, motions {sorted(set(motions))}")
-        for occluded, flip in ((False, False), (False, True), (True, False)):
-            res, s, area = accuracy(model, arrays, occluded, flip)
+        # (occluded, flip, side check); the predict default is soft + flip + side check
+        for occluded, flip, side in ((False, False, False), (False, True, False), (False, True, True),
+                                     (True, False, False), (True, True, True)):
+            res, s, area = accuracy(model, arrays, occluded, flip, side)
             rows = []
             for dec in ("paper", "soft") if not (occluded or flip) else ("soft",):
                 cam, uv = res[dec]
@@ -81,7 +84,8 @@ def main():
                     groups += [(f"[{m}]", motions == m) for m in sorted(set(motions))]
                 for label, sel in groups:
                     t = metrics_3d(cam[sel], s.joints_cam[sel]) | metrics_2d(uv[sel], s.uv[sel], area[sel])
-                    rows.append((label, f"CNN {dec}" + (" occl." if occluded else "") + (" +flip" if flip else ""), t))
+                    method = f"CNN {dec}" + (" occl." if occluded else "") + (" +flip" if flip else "") + (" +side" if side else "")
+                    rows.append((label, method, t))
             print(format_table(rows))
             print()
     if args.speed:

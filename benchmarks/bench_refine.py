@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_refine.py --test-data DATA_DIR [--every 3] [--variants ...]
 
 Each (shard, camera) of the test dataset is one sequence (about 12 frames at 4 fps of one unseen dog
-doing one motion from one viewpoint). The network (soft decoder + flip, as `rgbddog predict`) runs on
+doing one motion from one viewpoint). The network (soft decoder + flip + side check, as `rgbddog predict`) runs on
 clean crops and on crops with one random 75/256 square occluded (as bench_network.py); then each
 variant refines its joints:
   prior          H-GPLVM fit, shape estimated from the sequence's predicted bones (unknown dog), batch
@@ -36,9 +36,8 @@ from rgbddog.body.shape_model import ShapeModel  # noqa: E402
 from rgbddog.cli import DEFAULT_MODEL, DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL  # noqa: E402
 from rgbddog.data.dataset import _dog_params, load_split  # noqa: E402
 from rgbddog.eval.metrics import format_table, metrics_3d  # noqa: E402
-from rgbddog.net.decode import DECODERS  # noqa: E402
+from rgbddog.net.infer import maps_to_camera  # noqa: E402
 from rgbddog.net.model import load_model  # noqa: E402
-from rgbddog.net.train import to_camera  # noqa: E402
 from rgbddog.prior.pose_prior import load_prior  # noqa: E402
 from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames  # noqa: E402
 from rgbddog.refine.mesh_align import depth_cloud  # noqa: E402
@@ -50,8 +49,7 @@ VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "pr
 
 def network(model, arrays, occluded):
     maps, s, inputs = network_maps(model, arrays, occluded, flip=True)
-    j_in, _ = DECODERS["soft"](maps, model.cfg.input_size)
-    cam, uv = to_camera(j_in, s, np.arange(len(j_in)), model.cfg)
+    cam, uv, _ = maps_to_camera(maps, s.crop, s.ref_depth, s.intrinsics, model.cfg)
     mask = inputs[:, -1] > 0                       # the occluder removes depth pixels too
     return cam, uv, mask, s
 

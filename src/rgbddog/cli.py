@@ -374,6 +374,8 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
               help="soft: sub-pixel soft-argmax (measured better); paper: argmax + quarter-pixel offset.")
 @click.option("--flip/--no-flip", default=True, show_default=True,
               help="Average with the mirrored crop (test-time augmentation, 2x the network time).")
+@click.option("--side-check/--no-side-check", default=True, show_default=True,
+              help="Exchange left/right leg chains the network put on the wrong side of the body.")
 @click.option("--refine", "refine_mode", type=click.Choice(["none", "prior", "prior+mesh"]), default=DEFAULT_REFINE,
               show_default=True, help="prior: fit the H-GPLVM pose prior to the network's joints; prior+mesh: also "
               "align the dog's mesh to the depth points (see docs/prior.md for the measured choice).")
@@ -389,8 +391,8 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
 @click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
 @click.option("--video", default=None, help="Also write the overlays as a video: a .mp4 (needs rgbddog[video]) or .gif "
               "file name, relative to --out; frames at --fps.")
-def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refine_mode, shape, prior_path, warm_start,
-                temporal, fps, meshes, overlays, video):
+def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, side_check, refine_mode, shape, prior_path,
+                warm_start, temporal, fps, meshes, overlays, video):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
     with --refine also the fitted skeleton.bvh, the animated dog animation.glb, meshes/ and shape.json.
 
@@ -422,7 +424,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, refi
     by_frame = {f.frame: f for f in files}
     bar, update = _progress_bar("frames")
     with bar:
-        pred = predict_frames(model, cam, files, decoder, flip=flip, progress=update)
+        pred = predict_frames(model, cam, files, decoder, flip=flip, side_check=side_check, progress=update)
     joints, uv, extra = pred.joints_cam, pred.uv, None
     if refine_mode != "none":
         from dataclasses import replace

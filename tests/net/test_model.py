@@ -59,3 +59,23 @@ def test_coordinate_loss_is_zero_on_exact_maps_and_has_gradients():
     # the loss reads what decode_soft reads
     j_dec, _ = decode_soft(maps, 128, pair_px=0.0)
     assert np.abs(j_dec - joints_in).mean() < 0.5
+
+
+def test_leg_side_check_restores_exchanged_legs():
+    import numpy as np
+
+    from rgbddog.body.dog import make_dog
+    from rgbddog.body.params import preset
+    from rgbddog.net.decode import LEG_CHAINS, leg_side_order
+
+    dog = make_dog(preset("beagle"))
+    turn = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])        # dog's y-up frame -> camera (y down)
+    truth = (dog.neutral_joints @ turn.T + [0.0, 0.0, 3.0])[None].repeat(2, 0)
+    swapped = truth.copy()
+    (lf, rf), _ = LEG_CHAINS
+    swapped[1, lf + rf] = truth[1, rf + lf]                       # frame 1: front legs exchanged
+    order = leg_side_order(swapped)
+    assert (order[0] == np.arange(43)).all()                      # the right way round: untouched
+    fixed = np.take_along_axis(swapped, order[..., None], 1)
+    assert np.allclose(fixed, truth)
+    assert (leg_side_order(truth) == np.arange(43)).all()

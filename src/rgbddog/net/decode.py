@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..body.skeleton import MIRROR, NUM_JOINTS, SYMMETRIC_PAIRS
+from ..body.skeleton import JOINT_NAMES, MIRROR, NUM_JOINTS, SYMMETRIC_PAIRS
 
 # for axis x, y, z: the two planes that contain it and whether it is the plane's column (0) or row (1)
 _AXIS_PLANES = (((0, 0), (2, 0)), ((0, 1), (1, 0)), ((1, 1), (2, 1)))
@@ -146,3 +146,44 @@ def unflip_maps(maps: torch.Tensor) -> torch.Tensor:
 
 
 DECODERS = {"paper": decode_paper, "soft": decode_soft}
+
+
+def _chain(side: str, names: tuple[str, ...]) -> list[int]:
+    return [JOINT_NAMES.index(side + n) for n in names]
+
+
+_FRONT = ("Arm", "Forearm", "Wrist", "Hand", "Finger")
+_HIND = ("Leg", "LowerLeg", "Ankle", "Foot", "Toe")
+LEG_CHAINS = ((_chain("l", ("Shoulder",) + _FRONT), _chain("r", ("Shoulder",) + _FRONT)),
+              (_chain("l", _HIND), _chain("r", _HIND)))
+
+
+def left_axis(joints: np.ndarray) -> np.ndarray:
+    """(B, 43, 3) joints (any right-handed metric frame) -> (B, 3) unit vector towards the dog's left:
+    up x forward, forward = tail base -> neck, up = away from the feet (the spine's mean above the
+    legs' mean), orthogonal to forward."""
+    j = np.asarray(joints, dtype=np.float64)
+    fwd = j[:, JOINT_NAMES.index("neck01")] - j[:, JOINT_NAMES.index("tailBase")]
+    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-9)
+    spine = [JOINT_NAMES.index(n) for n in ("root", "spine01", "spine02", "neck01", "tailBase")]
+    legs = [i for pair in LEG_CHAINS for chain in pair for i in chain]
+    up = j[:, spine].mean(1) - j[:, legs].mean(1)
+    up -= (up * fwd).sum(-1, keepdims=True) * fwd
+    up /= np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), 1e-9)
+    return np.cross(up, fwd)
+
+
+def leg_side_order(joints_cam: np.ndarray) -> np.ndarray:
+    """Left/right check (ours): a dog's left legs lie on its left. Where the front (or hind) leg chain
+    the network called left lies, on average over its joints, to the right of the one it called right
+    (along the body's own `left_axis`), the two chains exchange labels. Camera frame, metres.
+
+    joints_cam (B, 43, 3) -> (B, 43) joint order: `np.take_along_axis(a, order[..., None], 1)` applies
+    it to joints, pixels or (with order alone) scores."""
+    j = np.asarray(joints_cam, dtype=np.float64)
+    left = left_axis(j)
+    order = np.tile(np.arange(NUM_JOINTS), (len(j), 1))
+    for lc, rc in LEG_CHAINS:
+        wrong = ((j[:, lc] - j[:, rc]) * left[:, None]).sum(-1).mean(1) < 0
+        order[np.ix_(wrong, lc + rc)] = rc + lc
+    return order

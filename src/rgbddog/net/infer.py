@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..io.frames import FrameFile, read_depth_png, read_mask_png
 from ..io.segment import mask_from_depth
 from ..render.camera import Intrinsics
-from .decode import DECODERS, unflip_maps
+from .decode import DECODERS, leg_side_order, unflip_maps
 from .model import StackedHourglass
 
 
@@ -74,6 +74,22 @@ def joints_to_camera(joints_in: np.ndarray, crop: np.ndarray, ref_depth: np.ndar
     return np.stack(cams), np.stack(uvs)
 
 
+def maps_to_camera(maps: np.ndarray, crop: np.ndarray, ref_depth: np.ndarray, intrinsics: np.ndarray, cfg,
+                   decoder: str = "soft", side_check: bool = True):
+    """Network maps (B, 129, H, W) -> (camera joints (B, 43, 3) m, pixels (B, 43, 2), scores (B, 43)):
+    decode, undo crop and depth coding (`joints_to_camera`), then optionally the left/right side check
+    (`decode.leg_side_order`)."""
+    if decoder not in DECODERS:
+        raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
+    j_in, score = DECODERS[decoder](maps, cfg.input_size)
+    jc, uv = joints_to_camera(j_in, crop, ref_depth, intrinsics, cfg)
+    if side_check:
+        order = leg_side_order(jc)
+        jc, uv = (np.take_along_axis(a, order[..., None], 1) for a in (jc, uv))
+        score = np.take_along_axis(score, order, 1)
+    return jc, uv, score
+
+
 def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass):
     """One full frame -> (network input (C, S, S), crop transform, reference depth)."""
     S = model.cfg.input_size
@@ -86,11 +102,12 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
 
 
 def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFile], decoder: str = "soft",
-                   batch: int = 16, device: str = "cpu", flip: bool = True, progress=None) -> Prediction:
-    """flip: average with the mirrored crop's maps (test-time augmentation; see docs/network.md)."""
+                   batch: int = 16, device: str = "cpu", flip: bool = True, side_check: bool = True,
+                   progress=None) -> Prediction:
+    """flip: average with the mirrored crop's maps (test-time augmentation); side_check: exchange leg
+    chains that lie on the wrong side of the body (`decode.leg_side_order`). See docs/network.md."""
     if decoder not in DECODERS:
         raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
-    decode = DECODERS[decoder]
     cfg = model.cfg
     out = {k: [] for k in ("frames", "joints_cam", "uv", "score", "mask_area")}
     skipped = []
@@ -100,10 +117,10 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFi
         if not pending:
             return
         maps = predict_maps(model, np.stack([p[1] for p in pending]), device, flip=flip)
-        j_in, score = decode(maps, cfg.input_size)
         crops = np.array([[p[2].a, p[2].bx, p[2].by] for p in pending])
-        jc, uv = joints_to_camera(j_in, crops, np.array([p[3] for p in pending]),
-                                  np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(pending), 1)), cfg)
+        jc, uv, score = maps_to_camera(maps, crops, np.array([p[3] for p in pending]),
+                                       np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(pending), 1)), cfg,
+                                       decoder, side_check)
         out["frames"] += [p[0] for p in pending]
         out["mask_area"] += [p[4] for p in pending]
         out["joints_cam"] += list(jc)
