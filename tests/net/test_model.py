@@ -66,7 +66,8 @@ def test_leg_side_check_restores_exchanged_legs():
 
     from rgbddog.body.dog import make_dog
     from rgbddog.body.params import preset
-    from rgbddog.net.decode import LEG_CHAINS, leg_side_order
+    from rgbddog.body.skeleton import LEG_CHAINS
+    from rgbddog.net.decode import leg_side_order
 
     dog = make_dog(preset("beagle"))
     turn = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])        # dog's y-up frame -> camera (y down)

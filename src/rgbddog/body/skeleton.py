@@ -105,6 +105,10 @@ W1: np.ndarray = np.array(
      1, 1, 1, 1, 1, 1, 1, 1], dtype=np.float64)
 
 #: joints that carry a translation as well as a rotation (shoulders, ear bases).
+# the legs as (left chain, right chain), proximal to distal: front (shoulder to finger), hind (hip to toe)
+LEG_CHAINS: tuple[tuple[list[int], list[int]], ...] = tuple(
+    tuple([JOINT_INDEX[side + n] for n in names] for side in "lr")
+    for names in (("Shoulder", "Arm", "Forearm", "Wrist", "Hand", "Finger"), ("Leg", "LowerLeg", "Ankle", "Foot", "Toe")))
 TRANSLATING_JOINTS = tuple(JOINT_INDEX[n] for n in ("lShoulder", "rShoulder", "lEarInner", "rEarInner"))
 EAR_JOINTS = tuple(JOINT_INDEX[n] for n in ("lEarInner", "lEarOuter", "rEarInner", "rEarOuter"))
 

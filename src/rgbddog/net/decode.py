@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..body.skeleton import JOINT_NAMES, MIRROR, NUM_JOINTS, SYMMETRIC_PAIRS
+from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, MIRROR, NUM_JOINTS, SYMMETRIC_PAIRS
 
 # for axis x, y, z: the two planes that contain it and whether it is the plane's column (0) or row (1)
 _AXIS_PLANES = (((0, 0), (2, 0)), ((0, 1), (1, 0)), ((1, 1), (2, 1)))
@@ -69,11 +69,11 @@ def local_centroid(maps: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, r
     c = cols[..., None] + d
     inside = ((r >= 0) & (r < H))[..., :, None] & ((c >= 0) & (c < W))[..., None, :]
     flat_idx = (r.clamp(0, H - 1)[..., :, None] * W + c.clamp(0, W - 1)[..., None, :]).flatten(-2)
-    w = torch.gather(maps.flatten(-2), -1, flat_idx).clamp(min=0) * inside.flatten(-2)
-    total = w.sum(-1)
+    w = (torch.gather(maps.flatten(-2), -1, flat_idx).clamp(min=0) * inside.flatten(-2)).unflatten(-1, inside.shape[-2:])
+    total = w.sum((-2, -1))
     safe = total.clamp(min=1e-12)
-    col = (w * c[..., None, :].expand(*c.shape, c.shape[-1]).flatten(-2)).sum(-1) / safe
-    row = (w * r[..., :, None].expand(*r.shape, r.shape[-1]).flatten(-2)).sum(-1) / safe
+    col = (w.sum(-2) * c).sum(-1) / safe
+    row = (w.sum(-1) * r).sum(-1) / safe
     ok = total > 1e-12
     return torch.where(ok, col, cols.to(col.dtype)), torch.where(ok, row, rows.to(row.dtype))
 
@@ -146,16 +146,6 @@ def unflip_maps(maps: torch.Tensor) -> torch.Tensor:
 
 
 DECODERS = {"paper": decode_paper, "soft": decode_soft}
-
-
-def _chain(side: str, names: tuple[str, ...]) -> list[int]:
-    return [JOINT_NAMES.index(side + n) for n in names]
-
-
-_FRONT = ("Arm", "Forearm", "Wrist", "Hand", "Finger")
-_HIND = ("Leg", "LowerLeg", "Ankle", "Foot", "Toe")
-LEG_CHAINS = ((_chain("l", ("Shoulder",) + _FRONT), _chain("r", ("Shoulder",) + _FRONT)),
-              (_chain("l", _HIND), _chain("r", _HIND)))
 
 
 def left_axis(joints: np.ndarray) -> np.ndarray:

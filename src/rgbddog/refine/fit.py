@@ -98,14 +98,13 @@ def best_rotation(H: np.ndarray) -> np.ndarray:
 
 def _leg_swaps() -> tuple[np.ndarray, ...]:
     """Joint permutations: none, front legs exchanged, hind legs exchanged, both."""
-    from ..body.skeleton import JOINT_NAMES, MIRROR
-    front = [j for j, n in enumerate(JOINT_NAMES) if n[1:] in ("Shoulder", "Arm", "Forearm", "Wrist", "Hand", "Finger")]
-    hind = [j for j, n in enumerate(JOINT_NAMES) if n[1:] in ("Leg", "LowerLeg", "Ankle", "Foot", "Toe")]
+    from ..body.skeleton import LEG_CHAINS, NUM_JOINTS
+    (lf, rf), (lh, rh) = LEG_CHAINS
     perms = []
-    for chains in ((), (front,), (hind,), (front, hind)):
-        p = np.arange(len(JOINT_NAMES))
-        for c in chains:
-            p[c] = MIRROR[c]
+    for chains in ((), ((lf, rf),), ((lh, rh),), ((lf, rf), (lh, rh))):
+        p = np.arange(NUM_JOINTS)
+        for lc, rc in chains:
+            p[lc + rc] = rc + lc
         perms.append(p)
     return tuple(perms)
 
