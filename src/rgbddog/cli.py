@@ -406,7 +406,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, side
     from .net.infer import predict_frames
     from .net.model import load_model
     from .render.camera import project
-    from .viz.overlay import check_video_path, overlay_image, overlay_png, write_video
+    from .viz.overlay import check_video_path, overlay_image, write_video
     if fps <= 0 or temporal < 0:
         raise InputError("--fps must be > 0 and --temporal >= 0")
     if video:
@@ -459,13 +459,17 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, side
                        err=True)
     write_joints3d(out / "joints3d.csv", pred.frames, joints, pred.score, extra)
     write_joints2d(out / "joints2d.csv", pred.frames, uv, pred.score, pred.mask_area)
-    if overlays:
+    def overlay_images():          # each overlay drawn once, for the PNGs and the video
         for k, fr in enumerate(pred.frames):
-            png = overlay_png(read_depth_png(by_frame[fr].depth), uv[k])
-            atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: fh.write(png))
+            img = overlay_image(read_depth_png(by_frame[fr].depth), uv[k])
+            if overlays:
+                atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: img.save(fh, format="PNG"))
+            yield img
     if video:
-        write_video(out / video, (overlay_image(read_depth_png(by_frame[fr].depth), uv[k])
-                                  for k, fr in enumerate(pred.frames)), fps)
+        write_video(out / video, overlay_images(), fps)
+    elif overlays:
+        for _ in overlay_images():
+            pass
     if pred.skipped:
         atomic_write_text(out / "skipped.csv", "frame,reason\n" + "".join(
             f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in pred.skipped))

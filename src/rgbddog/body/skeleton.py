@@ -104,11 +104,12 @@ W1: np.ndarray = np.array(
      0.8, 0.5, 0.5, 0.8, 1, 1, 0.1, 0, 0.1, 0, 0.8, 1, 1, 1, 1, 0.8, 1, 1, 1, 1,
      1, 1, 1, 1, 1, 1, 1, 1], dtype=np.float64)
 
-#: joints that carry a translation as well as a rotation (shoulders, ear bases).
-# the legs as (left chain, right chain), proximal to distal: front (shoulder to finger), hind (hip to toe)
+#: the legs as (left chain, right chain), proximal to distal: front (shoulder to finger), hind (hip to toe).
 LEG_CHAINS: tuple[tuple[list[int], list[int]], ...] = tuple(
     tuple([JOINT_INDEX[side + n] for n in names] for side in "lr")
     for names in (("Shoulder", "Arm", "Forearm", "Wrist", "Hand", "Finger"), ("Leg", "LowerLeg", "Ankle", "Foot", "Toe")))
+
+#: joints that carry a translation as well as a rotation (shoulders, ear bases).
 TRANSLATING_JOINTS = tuple(JOINT_INDEX[n] for n in ("lShoulder", "rShoulder", "lEarInner", "rEarInner"))
 EAR_JOINTS = tuple(JOINT_INDEX[n] for n in ("lEarInner", "lEarOuter", "rEarInner", "rEarOuter"))
 

@@ -79,7 +79,7 @@ def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray,
     nodes = [{"name": "camera_to_y_up", "rotation": _TURN_XYZW, "children": [1, joint_node(0)]},
              {"name": "dog", "mesh": 0, "skin": 0}]
     for j in range(J):
-        node = {"name": JOINT_NAMES[j], "translation": [float(v) for v in (rest[0] if j == 0 else offsets[j])]}
+        node = {"name": JOINT_NAMES[j], "translation": [float(v) for v in offsets[j]]}   # offsets[0] = rest root
         kids = [joint_node(c) for c in range(J) if PARENTS[c] == j]
         if kids:
             node["children"] = kids

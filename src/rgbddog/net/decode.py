@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, MIRROR, NUM_JOINTS, SYMMETRIC_PAIRS
+from ..body.skeleton import JOINT_INDEX, LEG_CHAINS, MIRROR, NUM_JOINTS, SYMMETRIC_PAIRS
 
 # for axis x, y, z: the two planes that contain it and whether it is the plane's column (0) or row (1)
 _AXIS_PLANES = (((0, 0), (2, 0)), ((0, 1), (1, 0)), ((1, 1), (2, 1)))
@@ -153,9 +153,9 @@ def left_axis(joints: np.ndarray) -> np.ndarray:
     up x forward, forward = tail base -> neck, up = away from the feet (the spine's mean above the
     legs' mean), orthogonal to forward."""
     j = np.asarray(joints, dtype=np.float64)
-    fwd = j[:, JOINT_NAMES.index("neck01")] - j[:, JOINT_NAMES.index("tailBase")]
+    fwd = j[:, JOINT_INDEX["neck01"]] - j[:, JOINT_INDEX["tailBase"]]
     fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-9)
-    spine = [JOINT_NAMES.index(n) for n in ("root", "spine01", "spine02", "neck01", "tailBase")]
+    spine = [JOINT_INDEX[n] for n in ("root", "spine01", "spine02", "neck01", "tailBase")]
     legs = [i for pair in LEG_CHAINS for chain in pair for i in chain]
     up = j[:, spine].mean(1) - j[:, legs].mean(1)
     up -= (up * fwd).sum(-1, keepdims=True) * fwd

@@ -12,19 +12,17 @@ bones alone (docs/prior.md). Metres; joints in any frame (lengths do not depend 
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from ..body.dog import Dog
 from ..body.shape_model import ShapeModel
-from scipy.optimize import least_squares
-
-from ..body.skeleton import JOINT_NAMES, bone_lengths
+from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, TRANSLATING_JOINTS, bone_lengths
 from ..errors import InputError
 
-_LEG = ("Arm", "Forearm", "Wrist", "Hand", "Finger", "Leg", "LowerLeg", "Ankle", "Foot", "Toe")
-#: bones (indexed by their child joint - 1) summed per body part
+#: bones (indexed by their child joint - 1) summed per body part; the legs without the shoulder bones
 PART_BONES = {
     "tail": [j - 1 for j, n in enumerate(JOINT_NAMES) if n.startswith("tail")],
-    "legs": [j - 1 for j, n in enumerate(JOINT_NAMES) if n[0] in "lr" and n[1:] in _LEG],
+    "legs": sorted(j - 1 for pair in LEG_CHAINS for chain in pair for j in chain if j not in TRANSLATING_JOINTS),
     "neck_head": [j - 1 for j, n in enumerate(JOINT_NAMES) if n.startswith("neck") or n in ("head", "nose")],
     "spine": [j - 1 for j, n in enumerate(JOINT_NAMES) if n.startswith("spine")],
 }

@@ -1,12 +1,15 @@
-"""The projected skeleton drawn over a depth image (PNG bytes, or a video of a sequence), for checking
+"""The projected skeleton drawn over a depth image (an image, or a video of a sequence), for checking
 predictions by eye."""
 from __future__ import annotations
 
-import io
+import os
+from pathlib import Path
 
 import numpy as np
 
 from ..body.skeleton import JOINT_NAMES, PARENTS
+from ..errors import InputError
+from ..io.files import atomic_write
 
 _LEFT, _RIGHT, _MID = (230, 60, 60), (60, 120, 235), (60, 200, 90)
 
@@ -16,16 +19,9 @@ def _side(j: int):
     return _LEFT if n[0] == "l" and n[1].isupper() else _RIGHT if n[0] == "r" and n[1].isupper() else _MID
 
 
-def overlay_png(depth_m: np.ndarray, uv: np.ndarray, uv_gt: np.ndarray | None = None) -> bytes:
-    """(H, W) depth in metres, (43, 2) pixels (and optionally ground truth, drawn thin white) -> PNG bytes.
-    Dog's left in red, right in blue, midline in green."""
-    buf = io.BytesIO()
-    overlay_image(depth_m, uv, uv_gt).save(buf, format="PNG")
-    return buf.getvalue()
-
-
 def overlay_image(depth_m: np.ndarray, uv: np.ndarray, uv_gt: np.ndarray | None = None):
-    """As `overlay_png`, the picture as a PIL RGB image."""
+    """(H, W) depth in metres, (43, 2) pixels (and optionally ground truth, drawn thin white) -> PIL RGB
+    image. Dog's left in red, right in blue, midline in green."""
     from PIL import Image, ImageDraw
     valid = depth_m > 0
     grey = np.zeros(depth_m.shape, np.uint8)
@@ -49,8 +45,6 @@ def overlay_image(depth_m: np.ndarray, uv: np.ndarray, uv_gt: np.ndarray | None 
 
 def check_video_path(path) -> None:
     """InputError unless `path` names a video `write_video` can write here (before any long work)."""
-    from pathlib import Path
-    from ..errors import InputError
     suffix = Path(path).suffix.lower()
     if suffix not in (".mp4", ".gif"):
         raise InputError(f"video '{path}': use a .mp4 or .gif file name")
@@ -62,28 +56,34 @@ def check_video_path(path) -> None:
 
 
 def write_video(path, frames_rgb, fps: float) -> None:
-    """RGB frames (each (H, W, 3) uint8 or a PIL image) -> `path`, atomically: .gif with Pillow, .mp4
-    ('mp4v' codec) with OpenCV, which is the optional extra `rgbddog[video]`."""
-    from pathlib import Path
-    from ..errors import InputError
+    """RGB frames (an iterable of (H, W, 3) uint8 arrays or PIL images) -> `path`, atomically: .gif with
+    Pillow, .mp4 ('mp4v' codec, frames streamed) with OpenCV, the optional extra `rgbddog[video]`."""
     check_video_path(path)
     path = Path(path)
-    frames = [np.asarray(f, dtype=np.uint8) for f in frames_rgb]
-    if not frames:
+    frames = (np.asarray(f, dtype=np.uint8) for f in frames_rgb)
+    first = next(frames, None)
+    if first is None:
         raise InputError(f"video '{path}': no frames to write")
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix.lower() == ".gif":
         from PIL import Image
         imgs = [Image.fromarray(f) for f in frames]
-        imgs[0].save(tmp, save_all=True, append_images=imgs[1:], duration=int(round(1000 / fps)), loop=0)
-    else:
-        import cv2
-        H, W = frames[0].shape[:2]
-        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (W, H))
+        atomic_write(path, lambda fh: Image.fromarray(first).save(
+            fh, format="GIF", save_all=True, append_images=imgs, duration=int(round(1000 / fps)), loop=0))
+        return
+    import cv2
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")       # OpenCV writes to a name, not a file object
+    H, W = first.shape[:2]
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (W, H))
+    try:
         if not writer.isOpened():
             raise InputError(f"OpenCV cannot write '{path}' on this system; use a .gif name")
+        writer.write(np.ascontiguousarray(first[..., ::-1]))          # OpenCV wants BGR
         for f in frames:
-            writer.write(np.ascontiguousarray(f[..., ::-1]))           # OpenCV wants BGR
+            writer.write(np.ascontiguousarray(f[..., ::-1]))
         writer.release()
-    tmp.replace(path)
+        os.replace(tmp, path)
+    except BaseException:
+        writer.release()
+        tmp.unlink(missing_ok=True)
+        raise
