@@ -80,3 +80,24 @@ def test_leg_side_check_restores_exchanged_legs():
     fixed = np.take_along_axis(swapped, order[..., None], 1)
     assert np.allclose(fixed, truth)
     assert (leg_side_order(truth) == np.arange(43)).all()
+
+
+def test_widened_model_computes_the_same_maps():
+    from dataclasses import replace
+    from rgbddog.net.model import widen_state
+    torch.manual_seed(0)
+    small = StackedHourglass(HourglassConfig.cpu_small())
+    x = torch.randn(3, 2, 128, 128)
+    small(x)                                            # give batch norm non-trivial running statistics
+    wide = StackedHourglass(replace(small.cfg, features=96))
+    wide.load_state_dict(widen_state(small.state_dict(), wide))
+    for mode in ("train", "eval"):
+        small.train(mode == "train"), wide.train(mode == "train")
+        with torch.no_grad():
+            for a, b in zip(small(x), wide(x)):
+                assert torch.allclose(a, b, atol=1e-5), mode
+    # and the new channels are trainable: one step changes the wide model's maps
+    loss = wide(x)[-1].square().mean()
+    loss.backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for n, p in wide.named_parameters()
+               if "heads" in n)

@@ -70,5 +70,10 @@ def test_fine_tuning_with_the_coordinate_loss(tiny_data, tmp_path):
     msgs = []
     train(TrainConfig(out=str(tmp_path / "b"), init_from=str(first), coord_weight=1e-3, **base), log=msgs.append)
     assert any("starting from the weights" in m for m in msgs)
+    # a wider model of the same layout starts from the narrow one's weights (model.widen_state) ...
+    msgs = []
+    wide = train(TrainConfig(out=str(tmp_path / "c"), init_from=str(first), model="cpu_medium", **base), log=msgs.append)
+    assert any("widened 64 -> 128" in m for m in msgs) and load_model(wide).cfg.features == 128
+    # ... but not a narrower one
     with pytest.raises(InputError, match="different model config"):
-        train(TrainConfig(out=str(tmp_path / "c"), init_from=str(first), model="cpu_medium", **base), log=lambda s: None)
+        train(TrainConfig(out=str(tmp_path / "d"), init_from=str(wide), model="cpu_small", **base), log=lambda s: None)

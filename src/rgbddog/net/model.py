@@ -150,6 +150,29 @@ def stacked_coord_l1(outputs: list[torch.Tensor], joints_in: torch.Tensor, input
     return loss
 
 
+def widen_state(small: dict[str, torch.Tensor], wide: StackedHourglass) -> dict[str, torch.Tensor]:
+    """A trained model's state dict carried into a wider model of the same layout (more features), so
+    that the wider one computes exactly the same maps (Net2Net-style, Chen et al. 2016): every tensor's
+    old channels are a prefix of the new ones and keep their values; the new channels keep the wide
+    model's fresh initialisation; and every weight from a new input channel to an old output channel
+    is zero, so nothing new reaches the old channels (or the 129 maps) until training moves it.
+    Batch-norm layers are per channel, so their old channels (statistics included) are unchanged.
+
+    small: state dict of the narrow model; wide: a freshly built wider model. -> the wide state dict."""
+    out = {}
+    for name, w in wide.state_dict().items():
+        s = small[name]
+        w = w.clone()
+        if s.dim() == 0:                                   # BN's num_batches_tracked
+            out[name] = s.clone()
+            continue
+        w[tuple(slice(0, n) for n in s.shape)] = s
+        if s.dim() == 4:                                   # conv weight (out, in, kh, kw)
+            w[:s.shape[0], s.shape[1]:] = 0.0
+        out[name] = w
+    return out
+
+
 def save_model(model: StackedHourglass, path: str | Path, card: dict | None = None) -> None:
     """Weights as safetensors (atomic), the config and an optional model-card dict in its metadata."""
     from safetensors.torch import save_file

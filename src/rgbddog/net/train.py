@@ -20,7 +20,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +34,8 @@ from ..errors import InputError
 from ..eval.metrics import metrics_3d
 from .decode import decode_soft
 from .infer import fast_bf16, joints_to_camera, predict_maps
-from .model import HourglassConfig, StackedHourglass, load_model, save_model, stacked_coord_l1, stacked_mse
+from .model import (HourglassConfig, StackedHourglass, load_model, save_model, stacked_coord_l1, stacked_mse,
+                    widen_state)
 
 
 @dataclass(frozen=True)
@@ -225,11 +226,16 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
             log(f"resumed from {ckpt_path} at step {step} ({elapsed / 3600:.2f} h trained)")
     elif cfg.init_from:
         start = load_model(cfg.init_from)
-        if start.cfg != mcfg:
-            raise InputError(f"--init-from '{cfg.init_from}' is a different model config than '{cfg.model}'")
-        model.load_state_dict(start.state_dict())
+        if start.cfg == mcfg:
+            model.load_state_dict(start.state_dict())
+        elif replace(start.cfg, features=mcfg.features) == mcfg and mcfg.features > start.cfg.features:
+            model.load_state_dict(widen_state(start.state_dict(), model))     # same maps, more features
+        else:
+            raise InputError(f"--init-from '{cfg.init_from}' is a different model config than '{cfg.model}' "
+                             "(only a wider version of the same config can start from it)")
         if rank == 0:
-            log(f"starting from the weights of {cfg.init_from}")
+            log(f"starting from the weights of {cfg.init_from}"
+                + (f" (widened {start.cfg.features} -> {mcfg.features} features)" if start.cfg != mcfg else ""))
     ddp_model = model
     if world > 1:
         ddp_model = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device] if "cuda" in device else None)
