@@ -328,7 +328,7 @@ def dataset_show(data_dir, index, out):
 
 # the shipped models (models/ in a source checkout); RGBDDOG_MODEL, _PRIOR, _SHAPE_MODEL override them
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
-DEFAULT_MODEL = Path(os.environ.get("RGBDDOG_MODEL", MODELS_DIR / "rgbddog_cpu_small.safetensors"))
+DEFAULT_MODEL = Path(os.environ.get("RGBDDOG_MODEL", MODELS_DIR / "rgbddog_cpu_medium.safetensors"))
 DEFAULT_PRIOR = Path(os.environ.get("RGBDDOG_PRIOR", MODELS_DIR / "rgbddog_prior.npz"))
 DEFAULT_SHAPE_MODEL = Path(os.environ.get("RGBDDOG_SHAPE_MODEL", MODELS_DIR / "rgbddog_shape_model.npz"))
 DEFAULT_REFINE = "prior+mesh"   # the best measured refinement (docs/prior.md)
