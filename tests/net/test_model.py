@@ -96,8 +96,6 @@ def test_widened_model_computes_the_same_maps():
         with torch.no_grad():
             for a, b in zip(small(x), wide(x)):
                 assert torch.allclose(a, b, atol=1e-5), mode
-    # and the new channels are trainable: one step changes the wide model's maps
-    loss = wide(x)[-1].square().mean()
-    loss.backward()
-    assert any(p.grad is not None and p.grad.abs().sum() > 0 for n, p in wide.named_parameters()
-               if "heads" in n)
+    # and the new channels can learn: the zero weights from them into the maps get gradients
+    wide(x)[-1].square().mean().backward()
+    assert wide.heads[-1].weight.grad[:, small.cfg.features:].abs().sum() > 0
