@@ -41,7 +41,7 @@ from rgbddog.net.model import load_model  # noqa: E402
 from rgbddog.prior.pose_prior import load_prior  # noqa: E402
 from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames  # noqa: E402
 from rgbddog.refine.mesh_align import depth_cloud  # noqa: E402
-from rgbddog.refine.shape import estimate_dog  # noqa: E402
+from rgbddog.refine.shape import SHAPE_COEFFS, estimate_dog  # noqa: E402
 
 VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "prior:noswap", "prior+mesh",
             "prior+mesh:t", "prior+mesh:mutual", "prior+mesh:t+known")
@@ -65,6 +65,7 @@ def main():
                     "for its validation shards (where the refinement's settings were chosen)")
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS))
     ap.add_argument("--occluded-variants", nargs="*", default=["prior", "prior+mesh"])
+    ap.add_argument("--shape-k", type=int, default=SHAPE_COEFFS, help="shape coefficients fitted to the bones")
     ap.add_argument("--lambda-2d", type=float, default=FitConfig.lambda_2d)
     ap.add_argument("--temporal", type=float, default=0.5)
     ap.add_argument("--iters-warm", type=int, default=FitConfig.iters_warm)
@@ -105,7 +106,7 @@ def main():
                 if "known" in opts:
                     dog = known[str(arrays["dog"][idx[0]])]
                 else:
-                    dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]))
+                    dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]), k=args.shape_k)
                 clouds = None
                 if mode == "prior+mesh":
                     clouds = [depth_cloud(arrays["depth"][i] / 1000.0, mask[i], fr, crop=arrays["crop"][i]) for i in idx]
@@ -128,7 +129,7 @@ def main():
         n = 0
         for sq in np.unique(seq)[:8]:
             idx = np.flatnonzero(seq == sq)
-            dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]))
+            dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]), k=args.shape_k)
             fitter = PriorFitter(prior, dog, cfg)
             fr = arrays["intrinsics"][idx[0]]
             t0 = time.perf_counter()

@@ -6,6 +6,7 @@ import numpy as np
 from rgbddog.cli import DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL, main
 from rgbddog.io.bvh import read_bvh
 from rgbddog.io.joints_csv import read_gt, read_joints3d, read_table
+from rgbddog.refine.shape import SHAPE_COEFFS
 
 
 def _pa_mpjpe(pred_dir, gt_path):
@@ -29,7 +30,7 @@ def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
     doc = json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])       # the glb's JSON chunk
     assert doc["accessors"][doc["animations"][0]["samplers"][0]["input"]]["count"] == 8      # 8 frames
     shape = json.loads((ref / "shape.json").read_text())
-    assert shape["shape"] == "estimate" and len(shape["coefficients"]) == 4
+    assert shape["shape"] == "estimate" and len(shape["coefficients"]) == SHAPE_COEFFS
     t = read_table(ref / "joints3d.csv", ["frame"], ("x", "y", "z", "score"))
     assert (t["flagged"] == 0).all() and (t["fit_loss"] > 0).all() and (t["fit_loss"] < 0.2).all()
     main(["evaluate", "--pred", str(ref), "--gt", str(recording / "gt.csv")])

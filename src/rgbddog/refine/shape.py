@@ -1,7 +1,7 @@
 """The shape of an unknown dog from predicted joints (paper Sec. 3.4, the supplementary's "Original" method).
 
 Each bone's length is taken over the whole sequence (the median over usable frames, which ignores the
-frames where the network misplaced a joint), the first 4 coefficients of the PCA shape model are fitted
+frames where the network misplaced a joint), the first SHAPE_COEFFS (8) coefficients of the PCA shape model are fitted
 to those lengths, and the model's neutral mesh and skeleton are held for the sequence.
 
 Predicted single bones are noisy (median error about 30% of a bone on our test split, more for the
@@ -18,6 +18,9 @@ from ..body.dog import Dog
 from ..body.shape_model import ShapeModel
 from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, TRANSLATING_JOINTS, bone_lengths
 from ..errors import InputError
+
+#: shape coefficients fitted to the predicted bones (docs/prior.md)
+SHAPE_COEFFS = 8
 
 #: bones (indexed by their child joint - 1) summed per body part; the legs without the shoulder bones
 PART_BONES = {
@@ -38,14 +41,14 @@ def sequence_bone_lengths(joints: np.ndarray, usable: np.ndarray | None = None) 
     return np.nanmedian(bone_lengths(joints), axis=0)
 
 
-def estimate_dog(model: ShapeModel, joints: np.ndarray, usable: np.ndarray | None = None, k: int = 4,
+def estimate_dog(model: ShapeModel, joints: np.ndarray, usable: np.ndarray | None = None, k: int = SHAPE_COEFFS,
                  name: str = "estimated_dog") -> tuple[Dog, np.ndarray]:
     """Predicted joints (F, 43, 3) -> (the shape model's dog with those bone lengths, its k coefficients)."""
     coeffs = fit_part_lengths(model, sequence_bone_lengths(joints, usable), k=k)
     return model.dog(coeffs, name), coeffs
 
 
-def fit_part_lengths(model: ShapeModel, bone_lengths: np.ndarray, k: int = 4, bone_weight: float = 0.3,
+def fit_part_lengths(model: ShapeModel, bone_lengths: np.ndarray, k: int = SHAPE_COEFFS, bone_weight: float = 0.3,
                      prior: float = 0.01) -> np.ndarray:
     """First k shape coefficients matching (42,) bone lengths (NaN = unknown): relative errors of the
     part totals, plus bone_weight x the single bones' errors over the mean bone, plus a pull to the mean."""
