@@ -37,18 +37,18 @@ def test_cloud_matches_the_posed_mesh(dogs):
 def test_unknown_dog_shape_from_bones():
     from rgbddog.body.shape_model import ShapeModel
     from rgbddog.cli import DEFAULT_SHAPE_MODEL
-    from rgbddog.refine.shape import PART_BONES, estimate_dog
+    from rgbddog.refine.shape import PART_BONES, SHAPE_COEFFS, estimate_dog
     true = make_dog(preset("corgi"))                       # not in the shipped shape model
     joints = np.repeat(true.neutral_joints[None], 5, 0)
     joints[3] = np.nan                                     # an unusable frame is ignored
     model = ShapeModel.load(DEFAULT_SHAPE_MODEL)
     dog, coeffs = estimate_dog(model, joints, np.isfinite(joints).all((1, 2)))
-    assert coeffs.shape == (4,)
-    mean_dog = model.dog(np.zeros(4))
+    assert coeffs.shape == (SHAPE_COEFFS,)
+    mean_dog = model.dog(np.zeros(SHAPE_COEFFS))
     ratio = {p: dog.bone_lengths[b].sum() / true.bone_lengths[b].sum() for p, b in PART_BONES.items()}
     print("estimated / true part lengths:", {p: round(r, 2) for p, r in ratio.items()})
-    # 4 coefficients cannot make an unseen breed exactly (measured 1.09, 1.05, 0.88, 0.82), but the
-    # corgi's short legs are found: far closer than the mean dog's
-    assert all(abs(r - 1) < 0.25 for r in ratio.values())
+    # the coefficients cannot make an unseen breed exactly (measured with 8: 1.03, 1.04, 0.93, 0.95;
+    # with 4: 1.09, 1.05, 0.88, 0.82), but the corgi's short legs are found: far closer than the mean dog's
+    assert all(abs(r - 1) < 0.15 for r in ratio.values())
     legs = PART_BONES["legs"]
     assert abs(ratio["legs"] - 1) < 0.1 < abs(mean_dog.bone_lengths[legs].sum() / true.bone_lengths[legs].sum() - 1)
