@@ -98,10 +98,6 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
     return Samples(inputs, joints_in, arrays["crop"], ref, arrays["intrinsics"], arrays["joints_cam"], arrays["uv"])
 
 
-def to_camera(joints_in: np.ndarray, s: Samples, idx: np.ndarray, mcfg: HourglassConfig):
-    """Decoded (B, 43, 3) input-pixel joints of samples idx -> (camera joints (B, 43, 3) m, pixels (B, 43, 2))."""
-    return joints_to_camera(joints_in, s.crop[idx], s.ref_depth[idx], s.intrinsics[idx], mcfg)
-
 
 def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
     """Batched augmentation of inputs (B, C, S, S) and joints in input pixels (B, 43, 3)."""
@@ -154,9 +150,8 @@ def predict_joints(model: StackedHourglass, inputs: np.ndarray, device="cpu", ba
 
 
 def validate(model, val: Samples, device) -> dict:
-    idx = np.arange(len(val.inputs))
     j_in, _ = predict_joints(model, val.inputs, device)
-    cam, _ = to_camera(j_in, val, idx, model.cfg)
+    cam, _ = joints_to_camera(j_in, val.crop, val.ref_depth, val.intrinsics, model.cfg)
     m = metrics_3d(cam, val.joints_cam)
     return {"MPJPE": m["MPJPE"]["All"], "PA-MPJPE": m["PA-MPJPE"]["All"], "PA-PCK3D": m["PA-PCK3D"]["All"]}
 
@@ -226,16 +221,15 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
             log(f"resumed from {ckpt_path} at step {step} ({elapsed / 3600:.2f} h trained)")
     elif cfg.init_from:
         start = load_model(cfg.init_from)
-        if start.cfg == mcfg:
-            model.load_state_dict(start.state_dict())
-        elif replace(start.cfg, features=mcfg.features) == mcfg and mcfg.features > start.cfg.features:
-            model.load_state_dict(widen_state(start.state_dict(), model))     # same maps, more features
-        else:
+        widen = start.cfg != mcfg
+        if widen and not (replace(start.cfg, features=mcfg.features) == mcfg and mcfg.features > start.cfg.features):
             raise InputError(f"--init-from '{cfg.init_from}' is a different model config than '{cfg.model}' "
                              "(only a wider version of the same config can start from it)")
+        # a wider model starts with the same maps (model.widen_state)
+        model.load_state_dict(widen_state(start.state_dict(), model) if widen else start.state_dict())
         if rank == 0:
             log(f"starting from the weights of {cfg.init_from}"
-                + (f" (widened {start.cfg.features} -> {mcfg.features} features)" if start.cfg != mcfg else ""))
+                + (f" (widened {start.cfg.features} -> {mcfg.features} features)" if widen else ""))
     ddp_model = model
     if world > 1:
         ddp_model = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device] if "cuda" in device else None)
