@@ -4,10 +4,10 @@
 
 Accuracy: the network alone on a test dataset (rgbddog dataset generate --config configs/test_cpu.json),
 both decoders, by dog and by motion, in the paper's layout; with the flip average and the left/right
-side check (`predict`'s default); also with one random occluding square of 75/256 of the crop (the
-supplementary's robustness test).
-Speed: inference frames/s at batch 1 and 16 (network + decoding) and the full per-frame path;
-training images/s of the model configs.
+side check; with those and the scale average (`predict`'s default); also with one random occluding
+square of 75/256 of the crop (the supplementary's robustness test).
+Speed: inference frames/s at batch 1 and 16 (network + decoding, one pass and `predict`'s default
+test-time augmentation); training images/s of the model configs.
 """
 import argparse
 import time
@@ -20,7 +20,7 @@ from rgbddog.data.dataset import load_split
 from rgbddog.eval.metrics import format_table, metrics_2d, metrics_3d
 from rgbddog.net.decode import DECODERS
 from rgbddog.net.model import HourglassConfig, StackedHourglass, load_model, stacked_mse
-from rgbddog.net.infer import maps_to_camera, predict_maps
+from rgbddog.net.infer import DEFAULT_SCALES, camera_joints, predict_joints, predict_maps
 from rgbddog.net.train import prepare
 
 
@@ -39,23 +39,21 @@ def occlude(inputs: np.ndarray, rng, side_frac=75 / 256) -> np.ndarray:
     return x
 
 
-def network_maps(model, arrays, occluded: bool, flip: bool = False):
-    """Shard arrays -> (last-stack maps, Samples, network inputs), optionally with the occluding square."""
+def network_joints(model, arrays, occluded: bool, decoder="soft", flip=False, scales=(1.0,)):
+    """Shard arrays -> (decoded input-pixel joints, scores, Samples, network inputs), optionally with the
+    occluding square."""
     s = prepare(arrays, model.cfg)
     inputs = occlude(s.inputs, np.random.default_rng(0)) if occluded else s.inputs
-    maps = np.concatenate([predict_maps(model, inputs[k:k + 64], flip=flip) for k in range(0, len(inputs), 64)])
-    return maps, s, inputs
+    j_in, score = predict_joints(model, inputs, decoder, flip, scales)
+    return j_in, score, s, inputs
 
 
-def accuracy(model, arrays, occluded: bool, flip: bool = False, side_check: bool = False):
-    """-> ({decoder: (camera joints, pixels)}, Samples, dog pixels per sample)."""
-    maps, s, _ = network_maps(model, arrays, occluded, flip)
+def accuracy(model, arrays, occluded: bool, decoder="soft", flip=False, scales=(1.0,), side_check=False):
+    """-> (camera joints, pixels, Samples, dog pixels per sample)."""
+    j_in, score, s, _ = network_joints(model, arrays, occluded, decoder, flip, scales)
+    cam, uv, _ = camera_joints(j_in, score, s.crop, s.ref_depth, s.intrinsics, model.cfg, side_check)
     area = arrays["mask"].sum((1, 2)) / arrays["crop"][:, 0] ** 2          # dog pixels in the full image
-    out = {}
-    for name in DECODERS:
-        cam, uv, _ = maps_to_camera(maps, s.crop, s.ref_depth, s.intrinsics, model.cfg, name, side_check)
-        out[name] = (cam, uv)
-    return out, s, area
+    return cam, uv, s, area
 
 
 def main():
@@ -71,23 +69,23 @@ def main():
         arrays = load_split(args.test_data, every=args.every)
         dogs, motions = arrays["dog"].astype(str), arrays["motion"].astype(str)
         print(f"test set: {len(dogs)} samples, dogs {sorted(set(dogs))}, motions {sorted(set(motions))}")
-        # (occluded, flip, side check); the predict default is soft + flip + side check
-        for occluded, flip, side in ((False, False, False), (False, True, False), (False, True, True),
-                                     (True, False, False), (True, True, True)):
-            res, s, area = accuracy(model, arrays, occluded, flip, side)
-            rows = []
-            for dec in ("paper", "soft") if not (occluded or flip) else ("soft",):
-                cam, uv = res[dec]
-                groups = [("all test", np.ones(len(dogs), bool))]
-                if dec == "soft" and not (occluded or flip):
-                    groups += [(d, dogs == d) for d in sorted(set(dogs))]
-                    groups += [(f"[{m}]", motions == m) for m in sorted(set(motions))]
-                for label, sel in groups:
-                    t = metrics_3d(cam[sel], s.joints_cam[sel]) | metrics_2d(uv[sel], s.uv[sel], area[sel])
-                    method = f"CNN {dec}" + (" occl." if occluded else "") + (" +flip" if flip else "") + (" +side" if side else "")
-                    rows.append((label, method, t))
+        # (decoder, occluded, flip, scales, side check); `default` is predict's
+        default = ("soft", False, True, DEFAULT_SCALES, True)
+        runs = (("paper", False, False, (1.0,), False), ("soft", False, False, (1.0,), False),
+                ("soft", False, True, (1.0,), True), default, ("soft", True, False, (1.0,), False),
+                ("soft", True) + default[2:])
+        for dec, occluded, flip, scales, side in runs:
+            cam, uv, s, area = accuracy(model, arrays, occluded, dec, flip, scales, side)
+            groups = [("all test", np.ones(len(dogs), bool))]
+            if (dec, occluded, flip, scales, side) == default:
+                groups += [(d, dogs == d) for d in sorted(set(dogs))]
+                groups += [(f"[{m}]", motions == m) for m in sorted(set(motions))]
+            method = (f"CNN {dec}" + (" occl." if occluded else "") + (" +flip" if flip else "")
+                      + (f" +{len(scales)} scales" if len(scales) > 1 else "") + (" +side" if side else ""))
+            rows = [(label, method, metrics_3d(cam[sel], s.joints_cam[sel]) | metrics_2d(uv[sel], s.uv[sel], area[sel]))
+                    for label, sel in groups]
             print(format_table(rows))
-            print()
+            print(flush=True)
     if args.speed:
         S = model.cfg.input_size
         for batch in (1, 16):
@@ -101,6 +99,13 @@ def main():
                     n += batch
                 print(f"inference batch {batch:2d} {'bf16' if bf16 else 'fp32'}: "
                       f"{n / (time.perf_counter() - t):6.1f} frames/s (network + soft decoding)")
+            t = time.perf_counter()
+            n = 0
+            while time.perf_counter() - t < 5.0:
+                predict_joints(model, x, "soft", True, DEFAULT_SCALES)
+                n += batch
+            print(f"inference batch {batch:2d} bf16: {n / (time.perf_counter() - t):6.1f} frames/s "
+                  f"(predict's default: flip + {len(DEFAULT_SCALES)} scales, {2 * len(DEFAULT_SCALES)} passes)")
     if args.train_speed:
         for name in ("cpu_small", "cpu_medium", "paper"):
             cfg = HourglassConfig.named(name)

@@ -29,14 +29,14 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_network import network_maps  # noqa: E402
+from bench_network import network_joints  # noqa: E402
 
 from rgbddog.body.dog import make_dog  # noqa: E402
 from rgbddog.body.shape_model import ShapeModel  # noqa: E402
 from rgbddog.cli import DEFAULT_MODEL, DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL  # noqa: E402
 from rgbddog.data.dataset import _dog_params, load_split  # noqa: E402
 from rgbddog.eval.metrics import format_table, metrics_3d  # noqa: E402
-from rgbddog.net.infer import maps_to_camera  # noqa: E402
+from rgbddog.net.infer import DEFAULT_SCALES, camera_joints  # noqa: E402
 from rgbddog.net.model import load_model  # noqa: E402
 from rgbddog.prior.pose_prior import load_prior  # noqa: E402
 from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames  # noqa: E402
@@ -48,8 +48,8 @@ VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "pr
 
 
 def network(model, arrays, occluded):
-    maps, s, inputs = network_maps(model, arrays, occluded, flip=True)
-    cam, uv, _ = maps_to_camera(maps, s.crop, s.ref_depth, s.intrinsics, model.cfg)
+    j_in, score, s, inputs = network_joints(model, arrays, occluded, flip=True, scales=DEFAULT_SCALES)
+    cam, uv, _ = camera_joints(j_in, score, s.crop, s.ref_depth, s.intrinsics, model.cfg)  # predict's default
     mask = inputs[:, -1] > 0                       # the occluder removes depth pixels too
     return cam, uv, mask, s
 

@@ -364,6 +364,18 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
     click.echo(f"wrote {path}")
 
 
+def _parse_scales(text: str) -> tuple:
+    """'0.9,1.0,1.1' -> (0.9, 1.0, 1.1); a one-line InputError for anything but zooms in [0.5, 2]."""
+    try:
+        scales = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        scales = ()
+    if not scales or not all(0.5 <= v <= 2.0 for v in scales):
+        raise InputError(f"--scales '{text}' is not a comma-separated list of zooms between 0.5 and 2 "
+                         "(e.g. 0.9,1.0,1.1, or 1 for none)")
+    return scales
+
+
 @cli.command("predict")
 @click.argument("input_path", type=click.Path())
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True)
@@ -374,6 +386,8 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
               help="soft: sub-pixel soft-argmax (measured better); paper: argmax + quarter-pixel offset.")
 @click.option("--flip/--no-flip", default=True, show_default=True,
               help="Average with the mirrored crop (test-time augmentation, 2x the network time).")
+@click.option("--scales", default="0.9,1.0,1.1", show_default=True,
+              help="Crop zooms to average over (test-time augmentation, one network pass each); '1' for none.")
 @click.option("--side-check/--no-side-check", default=True, show_default=True,
               help="Exchange left/right leg chains the network put on the wrong side of the body.")
 @click.option("--refine", "refine_mode", type=click.Choice(["none", "prior", "prior+mesh"]), default=DEFAULT_REFINE,
@@ -391,7 +405,7 @@ def train_cmd(data_dir, out_dir, model_name, steps, batch_size, lr, minutes, see
 @click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
 @click.option("--video", default=None, help="Also write the overlays as a video: a .mp4 (needs rgbddog[video]) or .gif "
               "file name, relative to --out; frames at --fps.")
-def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, side_check, refine_mode, shape, prior_path,
+def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, scales, side_check, refine_mode, shape, prior_path,
                 warm_start, temporal, fps, meshes, overlays, video):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
     with --refine also the fitted skeleton.bvh, the animated dog animation.glb, meshes/ and shape.json.
@@ -409,6 +423,7 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, side
     from .viz.overlay import check_video_path, overlay_image, write_video
     if fps <= 0 or temporal < 0:
         raise InputError("--fps must be > 0 and --temporal >= 0")
+    scales = _parse_scales(scales)
     if video:
         check_video_path(video)
     cam, files = list_frames(input_path, intrinsics)
@@ -424,7 +439,8 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, decoder, flip, side
     by_frame = {f.frame: f for f in files}
     bar, update = _progress_bar("frames")
     with bar:
-        pred = predict_frames(model, cam, files, decoder, flip=flip, side_check=side_check, progress=update)
+        pred = predict_frames(model, cam, files, decoder, flip=flip, scales=scales, side_check=side_check,
+                              progress=update)
     joints, uv, extra = pred.joints_cam, pred.uv, None
     if refine_mode != "none":
         from dataclasses import replace

@@ -35,6 +35,13 @@ def test_shipped_model_accuracy(recording, tmp_path, capsys):
     assert m["PA-MPJPE"]["All"] < 0.65 and m["PA-PCK3D"]["All"] > 0.80, m["PA-MPJPE"]
 
 
+def test_predict_default_scales_are_the_library_default():
+    from rgbddog.cli import _parse_scales, cli
+    from rgbddog.net.infer import DEFAULT_SCALES
+    option = next(p for p in cli.commands["predict"].params if p.name == "scales")
+    assert _parse_scales(option.default) == DEFAULT_SCALES
+
+
 def test_bad_inputs(recording, tmp_path, capsys):
     seq = tmp_path / "seq"
     shutil.copytree(recording, seq)
@@ -50,6 +57,9 @@ def test_bad_inputs(recording, tmp_path, capsys):
     code, cap = run(["predict", str(depth[1]), "--intrinsics", str(seq / "intrinsics.json"), "--out",
                      str(tmp_path / "p2")], capsys)
     assert code == 2 and "16-bit" in cap.err and "Traceback" not in cap.err and not (tmp_path / "p2").exists()
+    for bad_scales in ("0.9,x", "0.1", ""):
+        code, cap = run(["predict", str(seq), "--out", str(tmp_path / "p6"), "--scales", bad_scales], capsys)
+        assert code == 2 and "--scales" in cap.err and "Traceback" not in cap.err and not (tmp_path / "p6").exists()
     code, cap = run(["predict", str(seq), "--out", str(tmp_path / "p5"), "--video", "v.avi"], capsys)
     assert code == 2 and ".mp4 or .gif" in cap.err and not (tmp_path / "p5").exists()
     (seq / "intrinsics.json").unlink()

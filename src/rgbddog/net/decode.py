@@ -10,10 +10,12 @@ Two decoders, both returning (B, J, 3) input-pixel coordinates and (B, J) scores
   values) in a (2r+1)^2 window around the argmax; per axis the peak-weighted mean
   of the two planes that contain it.
 
-Both then resolve left/right pairs as the paper: when the two joints of a pair
-land within `pair_px` heatmap pixels of each other in xy, the more confident one
+`decode_paper` then resolves left/right pairs as the paper: when the two joints of a
+pair land within `pair_px` heatmap pixels of each other in xy, the more confident one
 keeps the place and the other takes its second mode (the highest peak outside a
-window around the first, decoded the same way).
+window around the first, decoded the same way). `decode_soft` does not by default
+(`pair_px=0`): seen from the side, a dog's left and right legs do project onto the same
+pixels, and on validation shards the rule cost more than it gained (docs/network.md).
 
 Maps are (B, 3J, H, W), joint-major (xy, yz, xz per joint, as `data.targets.heatmaps`);
 map "ab" has coordinate a along columns and b along rows.
@@ -116,15 +118,15 @@ def _decode(maps, input_size, soft, radius, pair_px):
         return coords, score, (rows, cols)
 
     coords, score, (rows, cols) = locate()
-    second, second_score, _ = locate(_window_around(rows, cols, H, W))
-    for a, b in SYMMETRIC_PAIRS:
-        same = np.linalg.norm(coords[:, a, :2] - coords[:, b, :2], axis=-1) < pair_px
-        loser_is_a = score[:, a] < score[:, b]
-        for j, pick in ((a, same & loser_is_a), (b, same & ~loser_is_a)):
-            coords[pick, j] = second[pick, j]
-            score[pick, j] = second_score[pick, j]
-    scale = input_size / W
-    return (coords + 0.5) * scale - 0.5, score
+    if pair_px > 0:
+        second, second_score, _ = locate(_window_around(rows, cols, H, W))
+        for a, b in SYMMETRIC_PAIRS:
+            same = np.linalg.norm(coords[:, a, :2] - coords[:, b, :2], axis=-1) < pair_px
+            loser_is_a = score[:, a] < score[:, b]
+            for j, pick in ((a, same & loser_is_a), (b, same & ~loser_is_a)):
+                coords[pick, j] = second[pick, j]
+                score[pick, j] = second_score[pick, j]
+    return (coords + 0.5) * (input_size / W) - 0.5, score
 
 
 def decode_paper(maps: np.ndarray, input_size: int, pair_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
@@ -132,7 +134,7 @@ def decode_paper(maps: np.ndarray, input_size: int, pair_px: float = 2.0) -> tup
     return _decode(maps, input_size, soft=False, radius=0, pair_px=pair_px)
 
 
-def decode_soft(maps: np.ndarray, input_size: int, radius: int = 2, pair_px: float = 2.0):
+def decode_soft(maps: np.ndarray, input_size: int, radius: int = 2, pair_px: float = 0.0):
     """(B, 3J, H, W) maps -> (J3D in input pixels (B, J, 3), score (B, J)); local soft-argmax decoder."""
     return _decode(maps, input_size, soft=True, radius=radius, pair_px=pair_px)
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from ..data.targets import CropTransform, crop_image, crop_transform, denormalise_joints, depth_input, reference_depth
 from ..errors import InputError
@@ -23,6 +24,9 @@ from ..io.segment import mask_from_depth
 from ..render.camera import Intrinsics
 from .decode import DECODERS, leg_side_order, unflip_maps
 from .model import StackedHourglass
+
+
+DEFAULT_SCALES = (0.9, 1.0, 1.1)   # the `predict` default scale test-time augmentation (docs/network.md)
 
 
 @dataclass(frozen=True)
@@ -46,6 +50,20 @@ def fast_bf16(device: str) -> bool:
     return " amx_bf16" in flags or " avx512_bf16" in flags
 
 
+def zoom_crops(x: torch.Tensor, scale: torch.Tensor, shift: torch.Tensor | None = None) -> torch.Tensor:
+    """Zoom network inputs (B, C, S, S) about the crop centre by `scale` (B,) and move them by `shift`
+    (B, 2) input pixels; a joint at input pixel p lands at (p - c) * scale + c + shift, c = (S - 1) / 2.
+    Nearest resampling, zeros (no reading) outside: depth is never blended across the silhouette.
+    Training augmentation and scale test-time augmentation both use it."""
+    B, _, S, _ = x.shape
+    theta = torch.zeros(B, 2, 3)
+    theta[:, 0, 0] = theta[:, 1, 1] = 1.0 / scale
+    if shift is not None:
+        theta[:, :, 2] = -(2.0 * shift / S) / scale[:, None]
+    grid = F.affine_grid(theta, list(x.shape), align_corners=False)
+    return F.grid_sample(x, grid, mode="nearest", padding_mode="zeros", align_corners=False)
+
+
 @torch.no_grad()
 def predict_maps(model: StackedHourglass, inputs: np.ndarray, device: str = "cpu", bf16: bool = True,
                  flip: bool = False) -> np.ndarray:
@@ -58,6 +76,32 @@ def predict_maps(model: StackedHourglass, inputs: np.ndarray, device: str = "cpu
         if flip:
             maps = 0.5 * (maps + unflip_maps(model(x.flip(-1))[-1].float()))
         return maps.cpu().numpy()
+
+
+def predict_joints(model: StackedHourglass, inputs: np.ndarray, decoder: str = "soft", flip: bool = False,
+                   scales: tuple = (1.0,), device: str = "cpu", batch: int = 64, bf16: bool = True):
+    """(N, C, S, S) inputs -> decoded input-pixel joints (N, 43, 3) and scores (N, 43).
+
+    scales: test-time augmentation over zoomed copies of each crop (`zoom_crops`): every copy is
+    predicted (and flipped, with `flip`) and decoded, its joints are mapped back to the original crop,
+    and joints and scores are averaged over the copies (len(scales) times the time). Why and the
+    measured gain: docs/network.md."""
+    if decoder not in DECODERS:
+        raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
+    S = model.cfg.input_size
+    c = (S - 1) / 2.0
+    out_j, out_s = [], []
+    for k in range(0, len(inputs), batch):
+        x = torch.from_numpy(np.ascontiguousarray(inputs[k:k + batch], dtype=np.float32))
+        j_sum, s_sum = 0.0, 0.0
+        for scale in scales:
+            xs = x if scale == 1.0 else zoom_crops(x, torch.full((len(x),), float(scale)))
+            j, s = DECODERS[decoder](predict_maps(model, xs.numpy(), device, bf16, flip), S)
+            j[..., :2] = (j[..., :2] - c) / scale + c
+            j_sum, s_sum = j_sum + j, s_sum + s
+        out_j.append(j_sum / len(scales))
+        out_s.append(s_sum / len(scales))
+    return np.concatenate(out_j), np.concatenate(out_s)
 
 
 def joints_to_camera(joints_in: np.ndarray, crop: np.ndarray, ref_depth: np.ndarray, intrinsics: np.ndarray, cfg):
@@ -74,15 +118,12 @@ def joints_to_camera(joints_in: np.ndarray, crop: np.ndarray, ref_depth: np.ndar
     return np.stack(cams), np.stack(uvs)
 
 
-def maps_to_camera(maps: np.ndarray, crop: np.ndarray, ref_depth: np.ndarray, intrinsics: np.ndarray, cfg,
-                   decoder: str = "soft", side_check: bool = True):
-    """Network maps (B, 129, H, W) -> (camera joints (B, 43, 3) m, pixels (B, 43, 2), scores (B, 43)):
-    decode, undo crop and depth coding (`joints_to_camera`), then optionally the left/right side check
-    (`decode.leg_side_order`)."""
-    if decoder not in DECODERS:
-        raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
-    j_in, score = DECODERS[decoder](maps, cfg.input_size)
-    jc, uv = joints_to_camera(j_in, crop, ref_depth, intrinsics, cfg)
+def camera_joints(joints_in: np.ndarray, score: np.ndarray, crop: np.ndarray, ref_depth: np.ndarray,
+                  intrinsics: np.ndarray, cfg, side_check: bool = True):
+    """Decoded joints (B, 43, 3) and scores (B, 43) -> (camera joints (B, 43, 3) m, pixels (B, 43, 2),
+    scores (B, 43)): undo crop and depth coding (`joints_to_camera`), then optionally the left/right
+    side check (`decode.leg_side_order`)."""
+    jc, uv = joints_to_camera(joints_in, crop, ref_depth, intrinsics, cfg)
     if side_check:
         order = leg_side_order(jc)
         jc, uv = (np.take_along_axis(a, order[..., None], 1) for a in (jc, uv))
@@ -102,10 +143,10 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
 
 
 def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFile], decoder: str = "soft",
-                   batch: int = 16, device: str = "cpu", flip: bool = True, side_check: bool = True,
-                   progress=None) -> Prediction:
-    """flip: average with the mirrored crop's maps (test-time augmentation); side_check: exchange leg
-    chains that lie on the wrong side of the body (`decode.leg_side_order`). See docs/network.md."""
+                   batch: int = 16, device: str = "cpu", flip: bool = True, scales: tuple = DEFAULT_SCALES,
+                   side_check: bool = True, progress=None) -> Prediction:
+    """flip, scales: test-time augmentation (`predict_joints`); side_check: exchange leg chains that
+    lie on the wrong side of the body (`decode.leg_side_order`). See docs/network.md."""
     if decoder not in DECODERS:
         raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
     cfg = model.cfg
@@ -116,11 +157,10 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFi
     def flush():
         if not pending:
             return
-        maps = predict_maps(model, np.stack([p[1] for p in pending]), device, flip=flip)
+        j_in, score = predict_joints(model, np.stack([p[1] for p in pending]), decoder, flip, scales, device, batch)
         crops = np.array([[p[2].a, p[2].bx, p[2].by] for p in pending])
-        jc, uv, score = maps_to_camera(maps, crops, np.array([p[3] for p in pending]),
-                                       np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(pending), 1)), cfg,
-                                       decoder, side_check)
+        jc, uv, score = camera_joints(j_in, score, crops, np.array([p[3] for p in pending]),
+                                      np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(pending), 1)), cfg, side_check)
         out["frames"] += [p[0] for p in pending]
         out["mask_area"] += [p[4] for p in pending]
         out["joints_cam"] += list(jc)

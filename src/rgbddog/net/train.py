@@ -25,15 +25,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ..body.skeleton import MIRROR
 from ..data.dataset import load_split
 from ..data.targets import CropTransform, depth_input, heatmaps, normalise_joints, reference_depth
 from ..errors import InputError
 from ..eval.metrics import metrics_3d
-from .decode import decode_soft
-from .infer import fast_bf16, joints_to_camera, predict_maps
+from .infer import fast_bf16, joints_to_camera, predict_joints, zoom_crops
 from .model import (HourglassConfig, StackedHourglass, load_model, save_model, stacked_coord_l1, stacked_mse,
                     widen_state)
 
@@ -103,14 +101,10 @@ def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
     """Batched augmentation of inputs (B, C, S, S) and joints in input pixels (B, 43, 3)."""
     B, C, S, _ = x.shape
     u = lambda *shape: torch.rand(*shape, generator=gen)
-    # scale / shift of the crop (nearest resampling: depth is never blended across the silhouette)
+    # scale / shift of the crop
     scale = 0.85 + 0.3 * u(B)
     shift = (u(B, 2) - 0.5) * 0.16 * S
-    theta = torch.zeros(B, 2, 3)
-    theta[:, 0, 0] = theta[:, 1, 1] = 1.0 / scale
-    theta[:, :, 2] = -(2.0 * shift / S) / scale[:, None]
-    grid = F.affine_grid(theta, list(x.shape), align_corners=False)
-    x = F.grid_sample(x, grid, mode="nearest", padding_mode="zeros", align_corners=False)
+    x = zoom_crops(x, scale, shift)
     c = (S - 1) / 2.0
     j = j.clone()
     j[..., :2] = (j[..., :2] - c) * scale[:, None, None] + c + shift[:, None, :]
@@ -139,18 +133,8 @@ def target_maps(joints_in: np.ndarray, mcfg: HourglassConfig) -> torch.Tensor:
 
 # ---------------------------------------------------------------- evaluation
 
-def predict_joints(model: StackedHourglass, inputs: np.ndarray, device="cpu", batch: int = 64, decoder=decode_soft):
-    """(N, C, S, S) inputs -> decoded input-pixel joints (N, 43, 3) and scores (N, 43)."""
-    out_j, out_s = [], []
-    for k in range(0, len(inputs), batch):
-        j, s = decoder(predict_maps(model, inputs[k:k + batch], device), model.cfg.input_size)
-        out_j.append(j)
-        out_s.append(s)
-    return np.concatenate(out_j), np.concatenate(out_s)
-
-
 def validate(model, val: Samples, device) -> dict:
-    j_in, _ = predict_joints(model, val.inputs, device)
+    j_in, _ = predict_joints(model, val.inputs, device=device)
     cam, _ = joints_to_camera(j_in, val.crop, val.ref_depth, val.intrinsics, model.cfg)
     m = metrics_3d(cam, val.joints_cam)
     return {"MPJPE": m["MPJPE"]["All"], "PA-MPJPE": m["PA-MPJPE"]["All"], "PA-PCK3D": m["PA-PCK3D"]["All"]}
