@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_refine.py --test-data DATA_DIR [--every 3] [--variants ...]
 
 Each (shard, camera) of the test dataset is one sequence (about 12 frames at 4 fps of one unseen dog
-doing one motion from one viewpoint). The network (soft decoder + flip + side check, as `rgbddog predict`) runs on
+doing one motion from one viewpoint). The network (soft decoder + flip + 3 scales + side check, as `rgbddog predict`) runs on
 clean crops and on crops with one random 75/256 square occluded (as bench_network.py); then each
 variant refines its joints:
   prior          H-GPLVM fit, shape estimated from the sequence's predicted bones (unknown dog), batch
