@@ -31,8 +31,8 @@ def test_shipped_model_accuracy(recording, tmp_path, capsys):
     out = run_ok(["evaluate", "--pred", str(pred), "--gt", str(recording / "gt.csv")], capsys).out
     assert "PA-MPJPE" in out
     m = json.loads((pred / "metrics.json").read_text())["metrics"]
-    # a corgi and a clip the model never saw, Kinect noise: measured PA-MPJPE 0.513, PA-PCK 3D 0.890 (bf16 on this CPU)
-    assert m["PA-MPJPE"]["All"] < 0.65 and m["PA-PCK3D"]["All"] > 0.80, m["PA-MPJPE"]
+    # a corgi and a clip the model never saw, Kinect noise: measured PA-MPJPE 0.475, PA-PCK 3D 0.924 (bf16 on this CPU)
+    assert m["PA-MPJPE"]["All"] < 0.58 and m["PA-PCK3D"]["All"] > 0.86, m["PA-MPJPE"]
 
 
 def test_predict_default_scales_are_the_library_default():
