@@ -34,7 +34,7 @@ import torch
 from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics_matrices_torch, linear_blend_skinning_torch
 from ..body.rotations import quat_to_matrix_torch
-from ..body.skeleton import EAR_JOINTS, PARENTS, SYMMETRIC_PAIRS, W1, bone_lengths
+from ..body.skeleton import W1, bone_lengths
 from ..motion.poseset import PRIOR_JOINTS, PRIOR_TRANSLATIONS
 from ..prior.pose_prior import PosePrior, PriorDecoder
 
