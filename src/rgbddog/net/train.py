@@ -96,7 +96,6 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
     return Samples(inputs, joints_in, arrays["crop"], ref, arrays["intrinsics"], arrays["joints_cam"], arrays["uv"])
 
 
-
 def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
     """Batched augmentation of inputs (B, C, S, S) and joints in input pixels (B, 43, 3)."""
     B, C, S, _ = x.shape
