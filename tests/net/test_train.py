@@ -54,12 +54,12 @@ def test_ddp_two_processes_on_cpu(tiny_data, tmp_path):
     import subprocess
     import sys
     out = tmp_path / "ddp"
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533",
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
            "-m", "rgbddog.net.train", "--data", str(tiny_data), "--out", str(out), "--steps", "4",
            "--batch-size", "2", "--eval-every", "4", "--val-every-kth-shard", "2", "--val-samples", "4",
            "--threads", "1", "--device", "cpu"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.returncode == 0, r.stderr[:3000] + " ... " + r.stderr[-2000:]
     assert load_model(out / "model.safetensors") is not None and "val @ 4" in r.stderr
 
 
