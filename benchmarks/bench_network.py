@@ -15,12 +15,14 @@ import time
 import numpy as np
 import torch
 
-from rgbddog.cli import DEFAULT_MODEL
+from rgbddog.shipped import network_path
 from rgbddog.data.dataset import load_split
 from rgbddog.eval.metrics import format_table, metrics_2d, metrics_3d
 from rgbddog.net.decode import DECODERS
-from rgbddog.net.model import HourglassConfig, StackedHourglass, load_model, stacked_mse
-from rgbddog.net.infer import DEFAULT_SCALES, camera_joints, predict_joints, predict_maps
+from rgbddog.net.config import HourglassConfig
+from rgbddog.net.model import StackedHourglass, load_model, stacked_mse
+from rgbddog.net.config import DEFAULT_SCALES
+from rgbddog.net.infer import camera_joints, predict_joints, predict_maps
 from rgbddog.net.train import prepare
 
 
@@ -59,7 +61,7 @@ def accuracy(model, arrays, occluded: bool, decoder="soft", flip=False, scales=(
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--test-data", required=False)
-    ap.add_argument("--model", default=str(DEFAULT_MODEL))
+    ap.add_argument("--model", default=str(network_path()))
     ap.add_argument("--every", type=int, default=1, help="use every k-th shard of the test data")
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--train-speed", action="store_true")

@@ -33,13 +33,15 @@ from bench_network import network_joints  # noqa: E402
 
 from rgbddog.body.dog import make_dog  # noqa: E402
 from rgbddog.body.shape_model import ShapeModel  # noqa: E402
-from rgbddog.cli import DEFAULT_MODEL, DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL  # noqa: E402
+from rgbddog.shipped import network_path, prior_path, shape_model_path  # noqa: E402
 from rgbddog.data.dataset import _dog_params, load_split  # noqa: E402
 from rgbddog.eval.metrics import format_table, metrics_3d  # noqa: E402
-from rgbddog.net.infer import DEFAULT_SCALES, camera_joints  # noqa: E402
+from rgbddog.net.config import DEFAULT_SCALES  # noqa: E402
+from rgbddog.net.infer import camera_joints  # noqa: E402
 from rgbddog.net.model import load_model  # noqa: E402
 from rgbddog.prior.pose_prior import load_prior  # noqa: E402
-from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames  # noqa: E402
+from rgbddog.refine.config import FitConfig  # noqa: E402
+from rgbddog.refine.fit import PriorFitter, bad_frames  # noqa: E402
 from rgbddog.refine.mesh_align import depth_cloud  # noqa: E402
 from rgbddog.refine.shape import SHAPE_COEFFS, estimate_dog  # noqa: E402
 
@@ -57,9 +59,9 @@ def network(model, arrays, occluded):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--test-data", required=True)
-    ap.add_argument("--model", default=str(DEFAULT_MODEL))
-    ap.add_argument("--prior", default=str(DEFAULT_PRIOR))
-    ap.add_argument("--shape-model", default=str(DEFAULT_SHAPE_MODEL))
+    ap.add_argument("--model", default=str(network_path()))
+    ap.add_argument("--prior", default=str(prior_path()))
+    ap.add_argument("--shape-model", default=str(shape_model_path()))
     ap.add_argument("--every", type=int, default=3, help="every k-th shard")
     ap.add_argument("--split", default="test", help="test, or train with --data of the training set and --every 20 "
                     "for its validation shards (where the refinement's settings were chosen)")

@@ -16,10 +16,10 @@ from rgbddog.body.dog import make_dog
 from rgbddog.body.kinematics import forward_kinematics, linear_blend_skinning
 from rgbddog.body.params import preset
 from rgbddog.motion.generate import ActionSpec, generate
-from rgbddog.render.camera import KINECT_V2, orbit_pose
+from rgbddog.camera import KINECT_V2, orbit_pose
 from rgbddog.render.noise import apply_kinect_v2
 from rgbddog.render.scene import render_depth
-from rgbddog.render.sequence import depth_png, mask_png
+from rgbddog.io.recording import depth_png, mask_png
 
 
 def main():

@@ -16,7 +16,7 @@ from rgbddog.data.targets import (crop_image, crop_transform, denormalise_joints
                                   reference_depth)
 from rgbddog.net.decode import DECODERS
 from rgbddog.motion.generate import ActionSpec, generate
-from rgbddog.render.camera import KINECT_V2 as cam, orbit_pose, project
+from rgbddog.camera import KINECT_V2 as cam, orbit_pose, project
 from rgbddog.render.scene import render_depth
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from rgbddog.body.dog import make_dog
 from rgbddog.body.params import preset
-from rgbddog.io.files import atomic_write
+from rgbddog.files import atomic_write
 from rgbddog.motion.generate import ACTIONS, ActionSpec, generate
 from rgbddog.viz.anim import motion_gif
 

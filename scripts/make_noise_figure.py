@@ -12,9 +12,9 @@ import numpy as np  # noqa: E402
 from rgbddog.body.dog import make_dog  # noqa: E402
 from rgbddog.body.kinematics import forward_kinematics, linear_blend_skinning  # noqa: E402
 from rgbddog.body.params import preset  # noqa: E402
-from rgbddog.io.files import atomic_write  # noqa: E402
+from rgbddog.files import atomic_write  # noqa: E402
 from rgbddog.motion.generate import ActionSpec, generate  # noqa: E402
-from rgbddog.render.camera import KINECT_V2 as cam, orbit_pose  # noqa: E402
+from rgbddog.camera import KINECT_V2 as cam, orbit_pose  # noqa: E402
 from rgbddog.render.noise import apply_kinect_v2  # noqa: E402
 from rgbddog.render.scene import render_depth  # noqa: E402
 

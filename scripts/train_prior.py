@@ -1,7 +1,7 @@
 """Train the shipped pose prior: the training capture clips retargeted to training dogs, plus every
 generated action, mirrored, near-duplicates removed, subsampled, fitted (H-GPLVM, issue 6).
 
-    .venv/bin/python scripts/train_prior.py PATH/TO/ai4animation-dog --out models/rgbddog_prior.npz
+    .venv/bin/python scripts/train_prior.py PATH/TO/ai4animation-dog --out src/rgbddog/assets/rgbddog_prior.npz
 
 The test clips (dog_run01, dog_walk03) and test dogs (configs/test_cpu.json) are left out, so the
 ablation on the test split measures the prior on motion and dogs it never saw. Retargeted motions are
@@ -17,12 +17,12 @@ import numpy as np
 
 from rgbddog.body.dog import make_dog
 from rgbddog.body.params import load_params, random_params
-from rgbddog.io.files import atomic_savez
+from rgbddog.files import atomic_savez
 from rgbddog.motion.generate import ACTIONS, ActionSpec, generate
 from rgbddog.motion.mocap import load_joint_positions
 from rgbddog.motion.retarget import retarget_capture
 from rgbddog.prior.pose_prior import build_prior, pose_rows_from_motions, read_back_error_mm, save_prior
-from rgbddog.io.bvh import Motion
+from rgbddog.body.motion import Motion
 
 TRAIN_CLIPS = ("dog_run00", "dog_run02", "dog_walk00", "dog_walk01", "dog_walk02", "dog_walk04", "dog_walk09")
 DOGS = ("beagle", "labrador", "dachshund", "great_dane", "random:3")
@@ -45,7 +45,7 @@ def cached_motion(path: Path, make) -> Motion:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("mocap_dir")
-    ap.add_argument("--out", default="models/rgbddog_prior.npz")
+    ap.add_argument("--out", default="src/rgbddog/assets/rgbddog_prior.npz")
     ap.add_argument("--work", default="runs/prior_motions")
     ap.add_argument("--max-poses", type=int, default=600)
     ap.add_argument("--iters", type=int, default=300)

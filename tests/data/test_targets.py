@@ -5,7 +5,7 @@ from rgbddog.errors import InputError
 from rgbddog.data.targets import (crop_image, crop_transform, denormalise_joints, depth_input, heatmaps,
                                   normalise_joints, reference_depth)
 from rgbddog.net.decode import decode_paper, decode_soft
-from rgbddog.render.camera import KINECT_V2 as cam, orbit_pose, project
+from rgbddog.camera import KINECT_V2 as cam, orbit_pose, project
 from rgbddog.render.scene import render_depth
 from rgbddog.body.skeleton import SYMMETRIC_PAIRS
 

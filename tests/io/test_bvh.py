@@ -3,7 +3,8 @@ import pytest
 
 from rgbddog.body.rotations import axis_angle_to_quat
 from rgbddog.body.skeleton import TRANSLATING_JOINTS
-from rgbddog.io.bvh import BvhError, Motion, neutral_motion, read_bvh, write_bvh
+from rgbddog.body.motion import Motion
+from rgbddog.io.bvh import BvhError, neutral_motion, read_bvh, write_bvh
 
 
 def _motion(dog, frames=6, seed=0):

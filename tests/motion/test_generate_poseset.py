@@ -5,8 +5,8 @@ from rgbddog.body.skeleton import JOINT_INDEX as J, MIRROR, rotation_limits
 from rgbddog.errors import InputError
 from rgbddog.motion.generate import ACTIONS, ActionSpec, generate
 from rgbddog.motion.ik import dof_mask
-from rgbddog.motion.poseset import (PRIOR_JOINTS, mirror_motion, mirror_quats, prior_features,
-                                    remove_near_duplicates)
+from rgbddog.motion.poseset import mirror_motion, mirror_quats, remove_near_duplicates
+from rgbddog.prior.features import PRIOR_JOINTS, prior_features
 from rgbddog.motion.retarget import TOES, contacts, foot_skating
 from rgbddog.body.rotations import quat_multiply, quat_to_axis_angle
 

@@ -3,7 +3,7 @@ import pytest
 
 from rgbddog.body.rotations import axis_angle_to_quat, quat_multiply
 from rgbddog.body.skeleton import JOINT_INDEX, NUM_JOINTS
-from rgbddog.io.bvh import Motion
+from rgbddog.body.motion import Motion
 from rgbddog.motion.ik import solve_ik
 from rgbddog.motion.mocap import (MAPPED_OURS, MAPPED_SOURCE, MOCAP_JOINTS, MocapError, capture_dog,
                                   load_joint_positions)

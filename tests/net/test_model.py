@@ -1,6 +1,7 @@
 import torch
 
-from rgbddog.net.model import HourglassConfig, StackedHourglass, stacked_mse
+from rgbddog.net.config import HourglassConfig
+from rgbddog.net.model import StackedHourglass, stacked_mse
 
 
 def test_paper_configuration_shapes():

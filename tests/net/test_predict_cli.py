@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rgbddog.cli import DEFAULT_MODEL, main
+from rgbddog.cli import main
+from rgbddog.shipped import network_path
 
 
 def run(args, capsys):
@@ -21,7 +22,7 @@ def run_ok(args, capsys):
 
 
 def test_shipped_model_accuracy(recording, tmp_path, capsys):
-    assert DEFAULT_MODEL.is_file() and DEFAULT_MODEL.stat().st_size < 20e6
+    assert network_path().is_file() and network_path().stat().st_size < 20e6
     pred = tmp_path / "pred"
     run_ok(["predict", str(recording), "--out", str(pred), "--refine", "none", "--video", "overlay.mp4"], capsys)
     assert (pred / "overlay.mp4").stat().st_size > 1000 and not list(pred.glob(".*tmp*"))
@@ -35,11 +36,17 @@ def test_shipped_model_accuracy(recording, tmp_path, capsys):
     assert m["PA-MPJPE"]["All"] < 0.58 and m["PA-PCK3D"]["All"] > 0.86, m["PA-MPJPE"]
 
 
-def test_predict_default_scales_are_the_library_default():
-    from rgbddog.cli import _parse_scales, cli
-    from rgbddog.net.infer import DEFAULT_SCALES
-    option = next(p for p in cli.commands["predict"].params if p.name == "scales")
-    assert _parse_scales(option.default) == DEFAULT_SCALES
+def test_predict_option_defaults_are_the_library_defaults():
+    from dataclasses import fields
+    from rgbddog.cli import cli
+    from rgbddog.pipeline.config import PredictConfig, parse_scales
+    options = {p.name: p for p in cli.commands["predict"].params}
+    names = {"refine": "refine_mode"}
+    for f in fields(PredictConfig):
+        if f.name in ("batch", "device"):             # library-only knobs
+            continue
+        default = options[names.get(f.name, f.name)].default
+        assert (parse_scales(default) if f.name == "scales" else default) == f.default, f.name
 
 
 def test_bad_inputs(recording, tmp_path, capsys):

@@ -1,10 +1,14 @@
+from dataclasses import MISSING, fields
+
 import pytest
 import torch
 
+from rgbddog.cli import cli, main
 from rgbddog.data.dataset import DatasetConfig, generate_dataset
-from rgbddog.net.model import load_model
-from rgbddog.net.train import TrainConfig, augment, train
 from rgbddog.errors import InputError
+from rgbddog.net.config import TrainConfig
+from rgbddog.net.model import load_model
+from rgbddog.net.train import augment, train
 
 
 @pytest.fixture(scope="module")
@@ -34,19 +38,25 @@ def test_resumed_training_equals_one_run(tiny_data, tmp_path):
 
 def test_augmentation_keeps_joints_on_the_image():
     # a single bright pixel at a joint must move with the joint (scale, shift and mirror)
-    S = 128
-    x = torch.zeros(8, 2, S, S)
-    j = torch.full((8, 43, 3), 64.0)
+    S, B = 128, 16
+    x = torch.zeros(B, 2, S, S)
+    j = torch.full((B, 43, 3), 64.0)
     j[:, 3, :2] = torch.tensor([40.0, 50.0])
     x[:, :, 50, 40] = 1.0
     xa, ja = augment(x, j, torch.Generator().manual_seed(0))
-    for b in range(8):
+    partners = []
+    for b in range(B):
         lit = torch.nonzero(xa[b, 1] > 0)
-        if len(lit):                                   # it may be occluded by the random square
-            r, c = lit.float().mean(0)
-            # the lit pixel is joint 3 or (mirrored) its partner 9
-            d = min(float(torch.dist(torch.stack([c, r]), ja[b, k, :2])) for k in (3, 9))
-            assert d < 1.5, (b, d)
+        if len(lit) == 0:                              # occluded by the random square or a dropped pixel
+            continue
+        r, c = lit.float().mean(0)
+        # the lit pixel is joint 3 or (mirrored) its partner 9
+        d = {k: float(torch.dist(torch.stack([c, r]), ja[b, k, :2])) for k in (3, 9)}
+        k = min(d, key=d.get)
+        assert d[k] < 1.5, (b, d)
+        partners.append(k)
+    # most samples keep the pixel, and both the plain and the mirrored case were checked
+    assert len(partners) >= B * 3 // 4 and set(partners) == {3, 9}, partners
 
 
 def test_ddp_two_processes_on_cpu(tiny_data, tmp_path):
@@ -55,7 +65,7 @@ def test_ddp_two_processes_on_cpu(tiny_data, tmp_path):
     import sys
     out = tmp_path / "ddp"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-           "-m", "rgbddog.net.train", "--data", str(tiny_data), "--out", str(out), "--steps", "4",
+           "-m", "rgbddog", "train", "--data", str(tiny_data), "--out", str(out), "--steps", "4",
            "--batch-size", "2", "--eval-every", "4", "--val-every-kth-shard", "2", "--val-samples", "4",
            "--threads", "1", "--device", "cpu"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -77,3 +87,60 @@ def test_fine_tuning_with_the_coordinate_loss(tiny_data, tmp_path):
     # ... but not a narrower one
     with pytest.raises(InputError, match="different model config"):
         train(TrainConfig(out=str(tmp_path / "d"), init_from=str(wide), model="cpu_small", **base), log=lambda s: None)
+
+
+def test_every_train_config_field_is_a_cli_option_with_the_same_default():
+    options = {p.name: p for p in cli.commands["train"].params}
+    assert list(options) == [f.name for f in fields(TrainConfig)]       # no other option, in field order
+    for f in fields(TrainConfig):
+        option = options[f.name]
+        assert option.opts == ["--" + f.name.replace("_", "-")] and option.help == f.metadata["help"]
+        assert option.required == (f.default is MISSING)
+        if f.default is not MISSING:
+            assert option.default == f.default and option.show_default, f.name
+    # what the command passes on, given only the required options, is the dataclass's defaults
+    ctx = cli.commands["train"].make_context("train", ["--data", "d", "--out", "o"])
+    assert TrainConfig(**ctx.params) == TrainConfig(data="d", out="o")
+    ctx = cli.commands["train"].make_context("train", ["--data", "d", "--out", "o", "--no-augment", "--lr", "2e-4"])
+    assert TrainConfig(**ctx.params) == TrainConfig(data="d", out="o", augment=False, lr=2e-4)
+
+
+@pytest.mark.parametrize("bad", [
+    {"data": "no/such/dataset"}, {"model": "huge"}, {"steps": 0}, {"batch_size": 0}, {"lr": 0.0},
+    {"lr": float("nan")}, {"optimizer": "sgd"}, {"warmup_steps": -1}, {"eval_every": 0},
+    {"val_every_kth_shard": 1}, {"val_samples": 0}, {"ckpt_minutes": -1.0}, {"minutes": -1.0},
+    {"stop_at_step": -1}, {"coord_weight": -0.1}, {"init_from": "no/such/model.safetensors"}, {"seed": -1},
+    {"device": "gpu"}, {"threads": -2}])
+def test_train_config_rejects_bad_values(bad, tmp_path):
+    cfg = TrainConfig(**({"data": str(tmp_path), "out": str(tmp_path / "run")} | bad))
+    option = "--" + next(iter(bad)).replace("_", "-")
+    with pytest.raises(InputError, match=option) as e:
+        cfg.validate()
+    assert "\n" not in str(e.value)
+    with pytest.raises(InputError, match=option):
+        train(cfg, log=lambda s: None)
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_config_validate_returns_itself(tmp_path):
+    cfg = TrainConfig(data=str(tmp_path), out=str(tmp_path / "run"), optimizer="rmsprop", device="cuda:1")
+    assert cfg.validate() is cfg
+
+
+@pytest.mark.parametrize("args, option", [(["--steps", "0"], "--steps"), (["--optimizer", "sgd"], "--optimizer"),
+                                          (["--val-every-kth-shard", "1"], "--val-every-kth-shard")])
+def test_train_cli_bad_value_exits_2_with_one_line(args, option, tmp_path, capsys):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--data", str(tmp_path), "--out", str(out), *args])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: " + option) and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_train_cli_value_of_the_wrong_type_exits_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "run"), "--batch-size", "many"])
+    assert e.value.code == 2 and "'--batch-size': 'many' is not a valid integer" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

@@ -2,7 +2,7 @@ import numpy as np
 import torch
 
 from rgbddog.motion.generate import ActionSpec, generate
-from rgbddog.motion.poseset import prior_features
+from rgbddog.prior.features import prior_features
 from rgbddog.prior.gplvm import HGPLVM, Node
 
 
@@ -27,7 +27,8 @@ def test_two_leaf_hierarchy_learns_and_reconstructs(dogs):
 
 def test_dog_prior_reconstructs_its_training_poses(dogs, tmp_path):
     from rgbddog.body.kinematics import forward_kinematics
-    from rgbddog.prior.pose_prior import build_prior, features_to_pose, reconstruct_training
+    from rgbddog.prior.features import features_to_pose
+    from rgbddog.prior.pose_prior import build_prior, reconstruct_training
     dog = dogs["beagle"]
     parts = [generate(dog, ActionSpec(a, seconds=2.0, seed=1))[0] for a in ("walk", "sit")]
     quats = np.concatenate([m.quats[::3] for m in parts])

@@ -2,7 +2,7 @@ import numpy as np
 
 from rgbddog.body.dog import make_dog
 from rgbddog.body.params import preset
-from rgbddog.render.camera import KINECT_V2, orbit_pose
+from rgbddog.camera import KINECT_V2, orbit_pose
 from rgbddog.render.scene import render_depth
 from rgbddog.refine.mesh_align import depth_cloud, mesh_cloud_pairs, vertex_normals
 
@@ -36,12 +36,12 @@ def test_cloud_matches_the_posed_mesh(dogs):
 
 def test_unknown_dog_shape_from_bones():
     from rgbddog.body.shape_model import ShapeModel
-    from rgbddog.cli import DEFAULT_SHAPE_MODEL
+    from rgbddog.shipped import shape_model_path
     from rgbddog.refine.shape import PART_BONES, SHAPE_COEFFS, estimate_dog
     true = make_dog(preset("corgi"))                       # not in the shipped shape model
     joints = np.repeat(true.neutral_joints[None], 5, 0)
     joints[3] = np.nan                                     # an unusable frame is ignored
-    model = ShapeModel.load(DEFAULT_SHAPE_MODEL)
+    model = ShapeModel.load(shape_model_path())
     dog, coeffs = estimate_dog(model, joints, np.isfinite(joints).all((1, 2)))
     assert coeffs.shape == (SHAPE_COEFFS,)
     mean_dog = model.dog(np.zeros(SHAPE_COEFFS))

@@ -3,7 +3,8 @@ import json
 
 import numpy as np
 
-from rgbddog.cli import DEFAULT_PRIOR, DEFAULT_SHAPE_MODEL, main
+from rgbddog.cli import main
+from rgbddog.shipped import prior_path, shape_model_path
 from rgbddog.io.bvh import read_bvh
 from rgbddog.io.joints_csv import read_gt, read_joints3d, read_table
 from rgbddog.refine.shape import SHAPE_COEFFS
@@ -17,7 +18,7 @@ def _pa_mpjpe(pred_dir, gt_path):
 
 
 def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
-    assert DEFAULT_PRIOR.stat().st_size < 5e6 and DEFAULT_SHAPE_MODEL.stat().st_size < 8e6
+    assert prior_path().stat().st_size < 5e6 and shape_model_path().stat().st_size < 8e6
     net, ref = tmp_path / "net", tmp_path / "ref"
     main(["predict", str(recording), "--out", str(net), "--refine", "none", "--no-overlays"])
     main(["predict", str(recording), "--out", str(ref), "--refine", "prior+mesh", "--no-overlays"])

@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from ..shipped import TEMPLATE_MESH, asset_path
 from .params import DogParams
 from .skeleton import JOINT_INDEX as J, NUM_JOINTS
 from .stance import neutral_joints
@@ -228,7 +228,7 @@ class Template:
 TEMPLATE_SPACING = 0.0175     # marching-cubes voxel (m) on the reference dog: ~5k vertices
 
 
-TEMPLATE_ASSET = Path(__file__).resolve().parent.parent / "assets" / "template_mesh.npz"
+TEMPLATE_ASSET = asset_path(TEMPLATE_MESH)
 
 
 def reference_primitives() -> Primitives:

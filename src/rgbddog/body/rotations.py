@@ -128,3 +128,25 @@ def align_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     axis = np.where(s > 1e-9, axis, perp)
     axis = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
     return rotvec_to_matrix(axis * angle[..., None])
+
+
+def rotvec_to_matrix_torch(w: torch.Tensor) -> torch.Tensor:
+    """(..., 3) rotation vectors -> (..., 3, 3), differentiable at 0 (Rodrigues with a guarded angle)."""
+    theta = torch.sqrt((w * w).sum(-1, keepdim=True) + 1e-12)
+    k = w / theta
+    x, y, z = k.unbind(-1)
+    zero = torch.zeros_like(x)
+    K = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(w.shape[:-1] + (3, 3))
+    s, c = torch.sin(theta)[..., None], torch.cos(theta)[..., None]
+    return torch.eye(3, dtype=w.dtype) + s * K + (1 - c) * (K @ K)
+
+
+def best_rotation(H: np.ndarray) -> np.ndarray:
+    """Kabsch: cross-covariances H (..., 3, 3) = sum_b w_b src_b dst_b^T -> the rotations R (..., 3, 3)
+    minimising sum_b w_b |R src_b - dst_b|^2."""
+    U, _, Vt = np.linalg.svd(H)
+    V, Ut = np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2)
+    D = np.zeros(H.shape)
+    D[..., 0, 0] = D[..., 1, 1] = 1.0
+    D[..., 2, 2] = np.sign(np.linalg.det(V @ Ut))
+    return V @ D @ Ut

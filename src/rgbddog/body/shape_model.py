@@ -19,7 +19,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import InputError
-from ..io.files import atomic_savez
+from ..files import atomic_savez
 from .dog import Dog
 from .mesh import limit_influences
 from .rotations import axis_angle_to_quat, quat_to_axis_angle

@@ -119,13 +119,13 @@ def neutral_joints(p: DogParams) -> np.ndarray:
 #: direction of each joint's bone (from its parent) in the common pose, for the
 #: bones that define their parent's rotation; other offsets are free vectors.
 CANONICAL_DIRS: dict[int, np.ndarray] = {}
-_MAIN_CHILD: dict[int, int] = {}
+MAIN_CHILD: dict[int, int] = {}
 
 
 def _canon(child: str, d) -> None:
     c = J[child]
     CANONICAL_DIRS[c] = _unit(d)
-    _MAIN_CHILD[int(PARENTS[c])] = c
+    MAIN_CHILD[int(PARENTS[c])] = c
 
 
 _canon("spine02", [0, 0, 1])
@@ -164,8 +164,8 @@ def common_pose(joints_neutral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for j in range(NUM_JOINTS):
         p = PARENTS[j]
         g_parent = np.eye(3) if p < 0 else glob[p]
-        if j in _MAIN_CHILD and j != 0:
-            c = _MAIN_CHILD[j]
+        if j in MAIN_CHILD and j != 0:
+            c = MAIN_CHILD[j]
             glob[j] = align_vectors(CANONICAL_DIRS[c], X[c] - X[j])
         else:
             glob[j] = g_parent

@@ -27,15 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from ..body.dog import make_dog
-from ..body.kinematics import forward_kinematics, linear_blend_skinning
 from ..body.params import load_params, random_params
+from ..camera import SENSORS, Intrinsics, orbit_pose
 from ..errors import InputError
-from ..io.files import atomic_write_text
+from ..files import atomic_write_text
 from ..motion.generate import ACTIONS, ActionSpec, generate
 from ..motion.poseset import mirror_motion
-from ..render.camera import SENSORS, Intrinsics, orbit_pose, project
-from ..render.noise import apply_kinect_v2
-from ..render.scene import render_depth
+from ..render import NOISE_MODELS
+from ..render.frames import render_views
 from .targets import crop_image, crop_transform, normalise_joints
 
 FORMAT = "rgbddog-shard-v1"
@@ -90,8 +89,8 @@ class DatasetConfig:
                 raise InputError(f"dataset config: unknown action '{a}'; choose from {', '.join(ACTIONS)}")
         if self.sensor not in SENSORS:
             raise InputError(f"dataset config: unknown sensor '{self.sensor}'; choose from {', '.join(SENSORS)}")
-        if self.noise not in ("none", "kinect_v2", "structured_light"):
-            raise InputError("dataset config: noise must be 'none', 'kinect_v2' or 'structured_light'")
+        if self.noise not in NOISE_MODELS:
+            raise InputError(f"dataset config: noise must be one of {', '.join(NOISE_MODELS)}")
         if not 1 <= self.cameras <= 64 or self.frame_step < 1 or self.crop_size < 32:
             raise InputError("dataset config: need 1..64 cameras, frame_step >= 1, crop_size >= 32")
         for name in self.dogs:
@@ -170,39 +169,27 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
         props = props + handler_legs(motion.root_pos, np.random.default_rng([cfg.seed, index, 3]))
     cam: Intrinsics = SENSORS[cfg.sensor]
     frames = np.arange(0, motion.num_frames, cfg.frame_step)
-    joints, T = forward_kinematics(motion.offsets, motion.quats[frames], motion.root_pos[frames],
-                                   motion.translations[frames])
     poses = rig(cfg, motion.root_pos.mean(0), 0.0, index)   # generated motions start facing +z
-    rng = np.random.default_rng([cfg.seed, index, 11])
+    rng = np.random.default_rng([cfg.seed, index, 11])      # one stream for the shard's noise, in render order
     S = cfg.crop_size
     buf = {k: [] for k in ("depth", "mask", "crop", "j256", "joints_cam", "uv", "R", "t", "frame", "camera")}
-    for k, f in enumerate(frames):
-        verts = linear_blend_skinning(dog.vertices_common, dog.weights, T[k:k + 1], dog.rest_joints)[0]
-        for c, (R, t) in enumerate(poses):
-            jc = joints[k] @ R.T + t
-            uv = project(jc, cam)
-            if not ((uv[:, 0] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= cam.height - 1)
-                    & (jc[:, 2] > 0.3)).all():
-                continue
-            depth, mask = render_depth(verts, dog.faces, cam, R, t, props,
-                                       structured_light=cfg.noise == "structured_light")
-            if not mask.any():
-                continue
-            if cfg.noise == "kinect_v2":
-                depth = apply_kinect_v2(depth, cam.fx, cam.fy, cam.cx, cam.cy, rng)
-            tf = crop_transform(mask, S)
-            crop_d = crop_image(depth, mask, tf)
-            crop_m = crop_image(mask.astype(float), mask, tf) > 0
-            buf["depth"].append(np.clip(np.round(crop_d * 1000), 0, 65535).astype(np.uint16))
-            buf["mask"].append(crop_m)
-            buf["crop"].append([tf.a, tf.bx, tf.by])
-            buf["j256"].append(normalise_joints(uv, jc[:, 2], tf))
-            buf["joints_cam"].append(jc)
-            buf["uv"].append(uv)
-            buf["R"].append(R)
-            buf["t"].append(t)
-            buf["frame"].append(int(f))
-            buf["camera"].append(c)
+    views = render_views(dog, motion, frames, cam, poses, props, cfg.noise, noise_rng=lambda f, c: rng,
+                         only_in_view=True)
+    for v in views:
+        tf = crop_transform(v.mask, S)
+        crop_d = crop_image(v.depth, v.mask, tf)
+        crop_m = crop_image(v.mask.astype(float), v.mask, tf) > 0
+        R, t = poses[v.camera]
+        buf["depth"].append(np.clip(np.round(crop_d * 1000), 0, 65535).astype(np.uint16))
+        buf["mask"].append(crop_m)
+        buf["crop"].append([tf.a, tf.bx, tf.by])
+        buf["j256"].append(normalise_joints(v.uv, v.joints_cam[:, 2], tf))
+        buf["joints_cam"].append(v.joints_cam)
+        buf["uv"].append(v.uv)
+        buf["R"].append(R)
+        buf["t"].append(t)
+        buf["frame"].append(v.frame)
+        buf["camera"].append(v.camera)
     split = "test" if (dog_name in cfg.test_dogs or clip in cfg.test_actions) else "train"
     tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
     final.parent.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body.skeleton import MIRROR, NUM_JOINTS
+from ..camera import back_project
 from ..errors import InputError
 
 ROOT_RANGE_MM = 8000.0
@@ -117,7 +118,7 @@ def denormalise_joints(j256: np.ndarray, tf: CropTransform, fx: float, fy: float
     else:
         z = (j256[:, 2] - top / 2) / (top / 2) * offset_range_mm + ref_depth_m * 1000.0
     z = z / 1000.0
-    cam = np.stack([(uv[:, 0] - cx) / fx * z, (uv[:, 1] - cy) / fy * z, z], -1)
+    cam = back_project(uv[:, 0], uv[:, 1], z, fx, fy, cx, cy)
     return cam, uv
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..body.rotations import best_rotation
 from ..body.skeleton import BODY_JOINTS, HEAD_JOINTS, JOINT_INDEX, TAIL_JOINTS
 
 GROUPS = {"All": tuple(range(43)), "Head": HEAD_JOINTS, "Body": BODY_JOINTS, "Tail": TAIL_JOINTS}
@@ -30,16 +31,14 @@ def head_scale(gt: np.ndarray) -> np.ndarray:
 
 
 def procrustes_align(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """(F, J, 3) predictions moved onto gt by the best similarity transform per frame (Umeyama)."""
+    """(F, J, 3) predictions moved onto gt by the best similarity transform per frame (Umeyama:
+    the Kabsch rotation of the centred points, then the scale trace(R H) / |p|^2)."""
     mp, mg = pred.mean(1, keepdims=True), gt.mean(1, keepdims=True)
     p, g = pred - mp, gt - mg
-    U, S, Vt = np.linalg.svd(np.einsum("fji,fjk->fik", p, g))
-    d = np.sign(np.linalg.det(np.einsum("fij,fjk->fik", U, Vt)))
-    D = np.ones_like(S)
-    D[:, -1] = d
-    R = np.einsum("fij,fj,fjk->fik", U, D, Vt)              # p @ R ~ g
-    scale = (S * D).sum(-1) / np.maximum((p ** 2).sum((1, 2)), 1e-12)
-    return scale[:, None, None] * np.einsum("fji,fik->fjk", p, R) + mg
+    H = np.einsum("fji,fjk->fik", p, g)
+    R = best_rotation(H)                                     # R p_j ~ g_j
+    scale = np.einsum("fii->f", R @ H) / np.maximum((p ** 2).sum((1, 2)), 1e-12)
+    return scale[:, None, None] * np.einsum("fik,fjk->fji", R, p) + mg
 
 
 def joint_errors_3d(pred: np.ndarray, gt: np.ndarray) -> dict[str, np.ndarray]:

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..body.kinematics import forward_kinematics
+from ..body.motion import Motion
 from ..body.rotations import euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
 from ..errors import InputError
-from .files import atomic_write_text
+from ..files import atomic_write_text
 from ..body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TRANSLATING_JOINTS
 
 
@@ -38,28 +38,6 @@ class BvhJoint:
     parent: int
     offset: np.ndarray          # (3,)
     channels: tuple[str, ...]   # e.g. ("Xposition", ..., "Zrotation", "Xrotation", "Yrotation")
-
-
-@dataclass(frozen=True)
-class Motion:
-    """Motion of our skeleton, joints in the dataset's order.
-
-    offsets (43, 3), quats (F, 43, 4) local rotations, root_pos (F, 3),
-    translations (F, 43, 3) (shoulders, ear bases), frame_time in seconds.
-    """
-    offsets: np.ndarray
-    quats: np.ndarray
-    root_pos: np.ndarray
-    translations: np.ndarray
-    frame_time: float
-
-    @property
-    def num_frames(self) -> int:
-        return len(self.quats)
-
-    def joints(self) -> np.ndarray:
-        """(F, 43, 3) world joint positions, metres."""
-        return forward_kinematics(self.offsets, self.quats, self.root_pos, self.translations)[0]
 
 
 # ---------------------------------------------------------------- reading

@@ -9,7 +9,7 @@ import numpy as np
 from ..body.dog import Dog
 from ..body.skeleton import JOINT_NAMES, PARENTS
 from .bvh import neutral_motion, write_bvh
-from .files import atomic_savez, atomic_write_text
+from ..files import atomic_savez, atomic_write_text
 
 
 def obj_text(vertices: np.ndarray, faces: np.ndarray) -> str:

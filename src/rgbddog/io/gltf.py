@@ -19,7 +19,7 @@ import numpy as np
 
 from ..body.kinematics import rest_joints
 from ..body.skeleton import JOINT_NAMES, PARENTS
-from .files import atomic_write
+from ..files import atomic_write
 
 _FLOAT, _USHORT, _UINT = 5126, 5123, 5125
 _TURN_XYZW = [1.0, 0.0, 0.0, 0.0]           # 180 degrees about x, glTF's (x, y, z, w) order

@@ -1,6 +1,6 @@
 """CSV files of joints per frame, in the dataset's joint order and names.
 
-- joints3d.csv: frame, <joint>_x, <joint>_y, <joint>_z, <joint>_score   (camera frame, metres)
+- joints3d.csv: frame, <joint>_x, <joint>_y, <joint>_z, <joint>_score   (camera frame, metres, 6 decimals)
 - joints2d.csv: frame, mask_area, <joint>_u, <joint>_v, <joint>_score    (full-image pixels)
 - gt.csv (written by `rgbddog render`): frame, in_view, <joint>_x, _y, _z, _u, _v
 """
@@ -12,7 +12,7 @@ import numpy as np
 
 from ..body.skeleton import JOINT_NAMES, NUM_JOINTS
 from ..errors import InputError
-from .files import atomic_write_text
+from ..files import atomic_write_text
 
 
 GT_PREFIX, GT_FIELDS = ["frame", "in_view"], ("x", "y", "z", "u", "v")
@@ -28,7 +28,7 @@ def write_joints3d(path: Path, frames, joints_cam, score, extra: dict[str, np.nd
     rows = [",".join(header(["frame"], ("x", "y", "z", "score")) + list(extra))]
     for k, (f, j, s) in enumerate(zip(frames, joints_cam, score)):
         vals = np.concatenate([j, s[:, None]], 1).reshape(-1)
-        rows.append(f"{int(f)}," + ",".join(f"{v:.5f}" for v in vals) + "".join(f",{c[k]:.6g}" for c in extra.values()))
+        rows.append(f"{int(f)}," + ",".join(f"{v:.6f}" for v in vals) + "".join(f",{c[k]:.6g}" for c in extra.values()))
     atomic_write_text(path, "\n".join(rows) + "\n")
 
 
@@ -37,6 +37,16 @@ def write_joints2d(path: Path, frames, uv, score, mask_area) -> None:
     for f, p, s, a in zip(frames, uv, score, mask_area):
         vals = np.concatenate([p, s[:, None]], 1).reshape(-1)
         rows.append(f"{int(f)},{int(a)}," + ",".join(f"{v:.3f}" for v in vals))
+    atomic_write_text(path, "\n".join(rows) + "\n")
+
+
+def write_gt(path: Path, frames, in_view, joints_cam, uv) -> None:
+    """gt.csv: frames (F,), in_view (F,) bool (every joint inside the image), joints (F, 43, 3) camera
+    frame metres, pixels (F, 43, 2)."""
+    rows = [",".join(header(GT_PREFIX, GT_FIELDS))]
+    for f, ok, j, p in zip(frames, in_view, joints_cam, uv):
+        vals = np.concatenate([j, p], -1).reshape(-1)
+        rows.append(f"{int(f)},{int(ok)}," + ",".join(f"{v:.6f}" for v in vals))
     atomic_write_text(path, "\n".join(rows) + "\n")
 
 

@@ -95,16 +95,16 @@ def aim_init(offsets, neutral_quats, targets, target_weights, R_root, root_pos) 
     """A first guess of omega (F, 43, 3): down the tree, turn each joint so that the
     next targeted joint along its chain points where its target is. Far poses (a
     sitting dog from the standing stance) need it: LM alone stops in a local minimum."""
-    from ..body.stance import _MAIN_CHILD
+    from ..body.stance import MAIN_CHILD
     F, J = len(targets), NUM_JOINTS
     w = np.broadcast_to(target_weights, (F, J))
     neutral_R = quat_to_matrix(neutral_quats)
     omega = np.zeros((F, J, 3))
     mask = dof_mask()
     for j in range(1, J):
-        aim = _MAIN_CHILD.get(j)
+        aim = MAIN_CHILD.get(j)
         while aim is not None and not (w[:, aim] > 0).any():
-            aim = _MAIN_CHILD.get(aim)
+            aim = MAIN_CHILD.get(aim)
         if aim is None or not (w[:, aim] > 0).all():
             continue
         G, Pos = _fk_state(offsets, neutral_R, omega, R_root, root_pos, np.zeros((F, J, 3)))

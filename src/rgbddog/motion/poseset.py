@@ -1,5 +1,5 @@
-"""Pose-set tools of the paper's Sec. 3.4: mirroring, near-duplicate removal,
-and the ear-free pose features the prior learns from.
+"""Pose-set tools of the paper's Sec. 3.4: mirroring and near-duplicate removal (the features
+the prior learns from are `prior.features`).
 
 Rotations are local unit quaternions (w, x, y, z) of our 43-joint skeleton.
 """
@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..body.skeleton import EAR_JOINTS, JOINT_NAMES, MIRROR, ROTATION_AXES, TRANSLATING_JOINTS
-from ..io.bvh import Motion
+from ..body.skeleton import MIRROR
+from ..body.motion import Motion
 
 
 def mirror_quats(quats: np.ndarray) -> np.ndarray:
@@ -49,21 +49,3 @@ def remove_near_duplicates(quats: np.ndarray, threshold: float = 0.1) -> np.ndar
             kept.append(f)
             kept_q.append(quats[f])
     return np.asarray(kept)
-
-
-#: joints whose rotations the pose prior models: every joint with a degree of
-#: freedom except the root (fitted separately) and the ears (soft tissue).
-PRIOR_JOINTS = tuple(j for j, n in enumerate(JOINT_NAMES)
-                     if j != 0 and ROTATION_AXES[n] and j not in EAR_JOINTS)
-PRIOR_TRANSLATIONS = tuple(j for j in TRANSLATING_JOINTS if j not in EAR_JOINTS)
-
-
-def prior_features(quats: np.ndarray, translations: np.ndarray) -> np.ndarray:
-    """(F, 43, 4) rotations and (F, 43, 3) translations -> (F, D) rows for the pose prior:
-    quaternions (sign fixed to w >= 0) of PRIOR_JOINTS and the shoulder translations; no ears."""
-    q = np.asarray(quats)[:, list(PRIOR_JOINTS)]
-    q = np.where(q[..., :1] < 0, -q, q)
-    t = np.asarray(translations)[:, list(PRIOR_TRANSLATIONS)]
-    return np.concatenate([q.reshape(len(q), -1), t.reshape(len(t), -1)], 1)
-
-

@@ -20,7 +20,7 @@ from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics
 from ..body.rotations import matrix_to_quat, matrix_to_rotvec, quat_to_matrix
 from ..body.skeleton import GROUPS, JOINT_INDEX, NUM_JOINTS
-from ..io.bvh import Motion
+from ..body.motion import Motion
 from .ik import IKResult, solve_ik_windows
 from .mocap import MAPPED_OURS, MAPPED_SOURCE, MOCAP_FPS, capture_dog, smooth_positions
 

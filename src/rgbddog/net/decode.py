@@ -147,7 +147,7 @@ def unflip_maps(maps: torch.Tensor) -> torch.Tensor:
     return torch.stack([m[:, :, 0].flip(-1), m[:, :, 1], m[:, :, 2].flip(-1)], 2).reshape(B, -1, H, W)
 
 
-DECODERS = {"paper": decode_paper, "soft": decode_soft}
+DECODERS = {"soft": decode_soft, "paper": decode_paper}      # keys: net.config.DECODER_NAMES
 
 
 def left_axis(joints: np.ndarray) -> np.ndarray:

@@ -1,9 +1,10 @@
 """Depth frames -> 3D joints in camera space with a trained network (stage 4 end to end).
 
-`predict_frames` crops each frame as the training data (supplementary Algorithm 1),
+`predict_frames` crops each masked depth frame as the training data (supplementary Algorithm 1),
 runs the network in batches, decodes the maps (`net.decode`) and undoes the crop
-and the depth coding. Frames that cannot be used (unreadable, empty mask, no depth
-on the dog) are reported in `skipped` and the sequence goes on.
+and the depth coding. Frames that cannot be used (no depth on the dog) are reported in
+`skipped` and the sequence goes on. Reading recordings and finding the dog are the pipeline's
+(`rgbddog.pipeline`).
 
 Output joints are in the camera frame (OpenCV axes: x right, y down, z forward), metres;
 pixels are full-image (u, v) with (0, 0) the centre of the top-left pixel.
@@ -18,19 +19,16 @@ import torch
 import torch.nn.functional as F
 
 from ..data.targets import CropTransform, crop_image, crop_transform, denormalise_joints, depth_input, reference_depth
+from ..camera import Intrinsics
 from ..errors import InputError
-from ..io.frames import FrameFile, read_depth_png, read_mask_png
-from ..io.segment import mask_from_depth
-from ..render.camera import Intrinsics
+from .config import DEFAULT_DECODER, DEFAULT_SCALES
 from .decode import DECODERS, leg_side_order, unflip_maps
 from .model import StackedHourglass
 
 
-DEFAULT_SCALES = (0.9, 1.0, 1.1)   # the `predict` default scale test-time augmentation (docs/network.md)
-
-
 @dataclass(frozen=True)
-class Prediction:
+class NetworkJoints:
+    """The network's joints for the frames it could use."""
     frames: np.ndarray          # (F,) frame numbers of the frames that were processed
     joints_cam: np.ndarray      # (F, 43, 3) metres, camera frame
     uv: np.ndarray              # (F, 43, 2) full-image pixels
@@ -142,11 +140,13 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
     return x, tf, ref
 
 
-def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFile], decoder: str = "soft",
+def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, masks, decoder: str = DEFAULT_DECODER,
                    batch: int = 16, device: str = "cpu", flip: bool = True, scales: tuple = DEFAULT_SCALES,
-                   side_check: bool = True, progress=None) -> Prediction:
-    """flip, scales: test-time augmentation (`predict_joints`); side_check: exchange leg chains that
-    lie on the wrong side of the body (`decode.leg_side_order`). See docs/network.md."""
+                   side_check: bool = True, progress=None) -> NetworkJoints:
+    """Frame numbers (F,), a depth accessor depth_m(k) -> (H, W) metres and dog masks (F, H, W) bool -> the
+    network's joints. A frame whose crop cannot be coded (no depth on the dog) is skipped with its reason.
+    flip, scales: test-time augmentation (`predict_joints`); side_check: exchange leg chains that lie on
+    the wrong side of the body (`decode.leg_side_order`). See docs/network.md."""
     if decoder not in DECODERS:
         raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
     cfg = model.cfg
@@ -168,26 +168,18 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, files: list[FrameFi
         out["score"] += list(score)
         pending.clear()
 
-    for n, f in enumerate(files):
+    for k, fr in enumerate(frames):
         try:
-            depth = read_depth_png(f.depth)
-            if depth.shape != (cam.height, cam.width):
-                raise InputError(f"image is {depth.shape[1]}x{depth.shape[0]} but the intrinsics say "
-                                 f"{cam.width}x{cam.height}")
-            mask = read_mask_png(f.mask, depth.shape) if f.mask else mask_from_depth(depth, cam.fx, cam.fy, cam.cx, cam.cy)
-            if not mask.any():
-                raise InputError("empty mask: no dog pixels")
-            x, tf, ref = prepare_frame(depth, mask, model)
-            pending.append((f.frame, x, tf, ref, int(mask.sum())))
+            x, tf, ref = prepare_frame(depth_m(k), masks[k], model)
+            pending.append((int(fr), x, tf, ref, int(masks[k].sum())))
         except InputError as e:
-            skipped.append((f.frame, str(e)))
+            skipped.append((int(fr), str(e)))
         if len(pending) == batch:
             flush()
         if progress:
-            progress(n + 1, len(files))
+            progress(k + 1, len(frames))
     flush()
-    if not out["frames"]:
-        reasons = "; ".join(f"frame {fr}: {r}" for fr, r in skipped[:3])
-        raise InputError(f"no usable frame among {len(files)} ({reasons})")
-    return Prediction(np.array(out["frames"]), np.stack(out["joints_cam"]), np.stack(out["uv"]),
-                      np.stack(out["score"]), np.array(out["mask_area"]), tuple(skipped))
+    empty = np.zeros((0, 43, 3)), np.zeros((0, 43, 2)), np.zeros((0, 43))
+    return NetworkJoints(np.array(out["frames"], dtype=int), *(np.stack(out[k]) if out["frames"] else e
+                         for k, e in zip(("joints_cam", "uv", "score"), empty)),
+                         np.array(out["mask_area"], dtype=int), tuple(skipped))

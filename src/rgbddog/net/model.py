@@ -12,54 +12,17 @@ joint), as `data.targets.heatmaps`.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ..body.skeleton import NUM_JOINTS
 from ..data.targets import PLANE_AXES, PLANES
 from ..errors import InputError
+from .config import HourglassConfig
 from .decode import local_centroid
-
-
-@dataclass(frozen=True)
-class HourglassConfig:
-    stacks: int = 2
-    features: int = 256
-    depth: int = 4                 # down-samplings inside each hourglass
-    input_size: int = 256
-    out_maps: int = 3 * NUM_JOINTS
-    # how depth enters and how the maps code it (data.targets.depth_input / normalise_joints):
-    # "paper": depth / 8 m in, root depth over 8 m and offsets over +-offset_range_mm in the maps;
-    # "relative": (depth - median dog depth) and the mask in, every joint over +-offset_range_mm.
-    depth_coding: str = "paper"
-    offset_range_mm: float = 2000.0
-
-    @property
-    def in_channels(self) -> int:
-        return 1 if self.depth_coding == "paper" else 2
-
-    @staticmethod
-    def cpu_small() -> "HourglassConfig":
-        """A lighter model for CPU training: 128x128 input, 32x32 maps, 64 features, relative depth
-        coding over +-1 m (a 32-pixel map over +-2 m would be 12.5 cm per pixel)."""
-        return HourglassConfig(stacks=2, features=64, depth=3, input_size=128, depth_coding="relative",
-                               offset_range_mm=1000.0)
-
-    @staticmethod
-    def named(name: str) -> "HourglassConfig":
-        configs = {"paper": HourglassConfig(), "cpu_small": HourglassConfig.cpu_small(),
-                   "cpu_medium": replace(HourglassConfig.cpu_small(), features=128)}
-        if name not in configs:
-            raise InputError(f"unknown model config '{name}'; choose from {', '.join(configs)}")
-        return configs[name]
-
-    @property
-    def heatmap_size(self) -> int:
-        return self.input_size // 4
 
 
 class Residual(nn.Module):

@@ -2,7 +2,9 @@
 one explicit loop).
 
     rgbddog train --data DATASET_DIR --out RUN_DIR [--model cpu_small] [--steps N] [--minutes M]
-    torchrun --nproc_per_node 4 -m rgbddog.net.train --data ... --out ...      # several GPUs (DDP)
+    torchrun --nproc_per_node 4 -m rgbddog train --data ... --out ...      # several GPUs (DDP)
+
+- Options: `net.config.TrainConfig` (one `rgbddog train` option per field; `TrainConfig.validate`).
 
 - Resumable: RUN_DIR/ckpt.pt (weights, optimiser, step; written atomically every `ckpt_minutes`
   and at the end) is picked up by a rerun with the same RUN_DIR; the batch order and the
@@ -14,13 +16,12 @@ one explicit loop).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,33 +33,9 @@ from ..data.targets import CropTransform, depth_input, heatmaps, normalise_joint
 from ..errors import InputError
 from ..eval.metrics import metrics_3d
 from .infer import fast_bf16, joints_to_camera, predict_joints, zoom_crops
-from .model import (HourglassConfig, StackedHourglass, load_model, save_model, stacked_coord_l1, stacked_mse,
+from .config import HourglassConfig, TrainConfig
+from .model import (StackedHourglass, load_model, save_model, stacked_coord_l1, stacked_mse,
                     widen_state)
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    data: str = "data/train"
-    out: str = "runs/cpu_small"
-    model: str = "cpu_small"          # HourglassConfig.named
-    steps: int = 12000
-    batch_size: int = 16
-    lr: float = 1e-3                  # Adam; the paper used RMSprop 2.5e-3 at batch 6 (optimizer="rmsprop")
-    optimizer: str = "adam"
-    warmup_steps: int = 200
-    eval_every: int = 500
-    val_every_kth_shard: int = 20     # validation: every k-th shard of the dataset, left out of training
-    val_samples: int = 400
-    ckpt_minutes: float = 3.0
-    minutes: float = 0.0              # > 0: stop (with a checkpoint) after this long; rerun to go on
-    stop_at_step: int = 0             # > 0: stop (with a checkpoint) at this step; rerun to go on (cluster time limits)
-    augment: bool = True
-    coord_weight: float = 0.0         # > 0: add this x the local soft-argmax L1 (map pixels) to the MSE (model.stacked_coord_l1)
-    init_from: str = ""               # weights to start a new run from (fine-tuning); ignored once RUN/ckpt.pt exists
-    seed: int = 0
-    device: str = "auto"
-    bf16: bool = True                 # bf16 autocast where the device has fast bf16 (CPUs with AMX/AVX512-BF16: 2.5x)
-    threads: int = 0                  # torch CPU threads; 0 = torch's default
 
 
 # ---------------------------------------------------------------- data
@@ -156,7 +133,9 @@ def _save_checkpoint(path: Path, model, opt, step: int, cfg: TrainConfig, elapse
 
 
 def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True)) -> Path:
-    """Train (or resume) into cfg.out; returns the path of the final weights (model.safetensors)."""
+    """Train (or resume) into cfg.out; returns the path of the final weights (model.safetensors).
+    A bad option (`TrainConfig.validate`) raises InputError before anything is written."""
+    cfg.validate()
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     if world > 1:
@@ -170,11 +149,13 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
     torch.manual_seed(cfg.seed)
     mcfg = HourglassConfig.named(cfg.model)
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
 
     t_load = time.time()
     arrays = load_split(cfg.data, "train")
     val_mask = arrays["shard"] % cfg.val_every_kth_shard == 0
+    if val_mask.all() or not val_mask.any():
+        raise InputError(f"--val-every-kth-shard {cfg.val_every_kth_shard} leaves {int((~val_mask).sum())} training "
+                         f"and {int(val_mask.sum())} validation samples in '{cfg.data}': choose k so both have some")
     train_set = prepare({k: v[~val_mask] for k, v in arrays.items()}, mcfg)
     val_idx = np.flatnonzero(val_mask)
     val_idx = val_idx[np.random.default_rng(cfg.seed).permutation(len(val_idx))[:cfg.val_samples]]
@@ -184,6 +165,7 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
     if rank == 0:
         log(f"data: {N} training / {len(val_set.inputs)} validation samples ({time.time() - t_load:.0f} s to load)")
 
+    out.mkdir(parents=True, exist_ok=True)
     model = StackedHourglass(mcfg).to(device, memory_format=torch.channels_last)
     use_bf16 = cfg.bf16 and fast_bf16(device)
     if cfg.optimizer == "rmsprop":
@@ -294,15 +276,3 @@ def _permutation(seed: int, epoch: int, n: int) -> np.ndarray:
         _perm_cache.clear()
         _perm_cache[key] = np.random.default_rng([seed, epoch]).permutation(n)
     return _perm_cache[key]
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description="Train the pose network (see module docstring).")
-    for f in fields(TrainConfig):
-        kind = {bool: lambda s: s.lower() in ("1", "true", "yes")}.get(type(f.default), type(f.default))
-        ap.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=f.default)
-    train(TrainConfig(**vars(ap.parse_args(argv))))
-
-
-if __name__ == "__main__":
-    main()

@@ -3,7 +3,7 @@
 Leaves: tail, back-left leg, front-left leg, back-right leg, front-right leg, spine, head;
 a legs node over the four legs; the root over tail, legs, spine and head. Each leaf's
 data are the unit quaternions (w >= 0) of its joints, and for the front legs the
-shoulder translation, from `motion.poseset.prior_features`, normalised per column.
+shoulder translation, from `prior.features.prior_features`, normalised per column.
 
 `build_prior(quats, translations)` takes pose rows (already mirrored and de-duplicated
 by the caller, or not), subsamples to at most `max_poses`, fits the model, and returns
@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from ..body.skeleton import JOINT_NAMES
-from ..motion.poseset import PRIOR_JOINTS, PRIOR_TRANSLATIONS, prior_features
+from .features import PRIOR_JOINTS, PRIOR_TRANSLATIONS, features_to_pose, prior_features
 from .gplvm import HGPLVM, Node, rbf
 
 PARTS = {
@@ -91,7 +91,7 @@ _PARAMS = ("A", "log_len", "log_var", "log_noise")
 
 def save_prior(prior: PosePrior, path) -> None:
     """npz (no pickle): training rows, normalisation, and every node's back-constraint and kernel."""
-    from ..io.files import atomic_savez
+    from ..files import atomic_savez
     n = prior.model.root
     dims = np.array([prior.leaves["tail"].latent_dim, n.children[1].latent_dim, n.latent_dim])
     arrays = {"rows": prior.rows, "mean": prior.mean, "std": prior.std, "dims": dims}
@@ -151,18 +151,6 @@ def read_back_error_mm(prior: PosePrior, offsets: np.ndarray, from_leaves: bool 
         q, t = features_to_pose(r, identity, zeros)
         joints.append(forward_kinematics(offsets, q, np.zeros((n, 3)), t)[0])
     return 1000 * float(np.linalg.norm(joints[1] - joints[0], axis=-1).mean())
-
-
-def features_to_pose(rows: np.ndarray, quats_ref: np.ndarray, translations_ref: np.ndarray):
-    """Feature rows (N, D) back to (N, 43, 4) unit quaternions and (N, 43, 3) translations; the joints the
-    prior does not model (root, ears) are taken from the reference arrays."""
-    q = np.array(quats_ref, dtype=np.float64, copy=True)
-    t = np.array(translations_ref, dtype=np.float64, copy=True)
-    n_rot = 4 * len(PRIOR_JOINTS)
-    qq = rows[:, :n_rot].reshape(len(rows), -1, 4)
-    q[:, list(PRIOR_JOINTS)] = qq / np.linalg.norm(qq, axis=-1, keepdims=True)
-    t[:, list(PRIOR_TRANSLATIONS)] = rows[:, n_rot:].reshape(len(rows), -1, 3)
-    return q, t
 
 
 def pose_rows_from_motions(motions, mirror: bool = True, threshold: float = 0.1):

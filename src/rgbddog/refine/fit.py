@@ -33,33 +33,14 @@ import torch
 
 from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics_matrices_torch, linear_blend_skinning_torch
-from ..body.rotations import quat_to_matrix_torch
+from ..body.rotations import best_rotation, quat_to_matrix_torch, rotvec_to_matrix_torch
 from ..body.skeleton import W1, bone_lengths
-from ..motion.poseset import PRIOR_JOINTS, PRIOR_TRANSLATIONS
+from ..prior.features import PRIOR_JOINTS, PRIOR_TRANSLATIONS
 from ..prior.pose_prior import PosePrior, PriorDecoder
+from .config import FitConfig
 
 
 SHOULDER_SLIDE_M = 0.03
-
-
-@dataclass(frozen=True)
-class FitConfig:
-    lambda_2d: float = 1.0
-    candidates: int = 50
-    iters_root: int = 40
-    iters_leaves: int = 80
-    iters_warm: int = 15
-    lr: float = 0.03
-    warm_start: bool = False
-    temporal: float = 0.5         # measured better than 0 on the validation shards (docs/prior.md)
-    mesh_weight: float = 1.0      # mesh-to-cloud term (mean matched distance, m) next to Eq. 1
-    mesh_rounds: int = 3          # re-match up to this many times while the objective falls >= 5%
-    mesh_iters: int = 40
-    mesh_mutual: bool = False     # only mutual matches (Methods 4-5)
-    mesh_pairs: int = 400         # matches sampled per frame per round
-    leg_swap_check: bool = True   # also try the prediction with left/right front or hind legs exchanged
-    bone_weights: bool = True     # W2 (bone-length deviation) on top of W1
-    warm_restart: float = 1.5     # warm start: refit a frame cold when its loss exceeds this x the previous
 
 
 @dataclass(frozen=True)
@@ -72,28 +53,6 @@ class FitResult:
     translations: np.ndarray
     loss: np.ndarray
     flagged: np.ndarray
-
-
-def rotvec_to_matrix_torch(w: torch.Tensor) -> torch.Tensor:
-    """(..., 3) rotation vectors -> (..., 3, 3), differentiable at 0 (Rodrigues with a guarded angle)."""
-    theta = torch.sqrt((w * w).sum(-1, keepdim=True) + 1e-12)
-    k = w / theta
-    x, y, z = k.unbind(-1)
-    zero = torch.zeros_like(x)
-    K = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(w.shape[:-1] + (3, 3))
-    s, c = torch.sin(theta)[..., None], torch.cos(theta)[..., None]
-    return torch.eye(3, dtype=w.dtype) + s * K + (1 - c) * (K @ K)
-
-
-def best_rotation(H: np.ndarray) -> np.ndarray:
-    """Kabsch: cross-covariances H (..., 3, 3) = sum_b w_b src_b dst_b^T -> the rotations R (..., 3, 3)
-    minimising sum_b w_b |R src_b - dst_b|^2."""
-    U, _, Vt = np.linalg.svd(H)
-    V, Ut = np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2)
-    D = np.zeros(H.shape)
-    D[..., 0, 0] = D[..., 1, 1] = 1.0
-    D[..., 2, 2] = np.sign(np.linalg.det(V @ Ut))
-    return V @ D @ Ut
 
 
 def _leg_swaps() -> tuple[np.ndarray, ...]:

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..camera import back_project
+
 
 @dataclass(frozen=True)
 class DepthCloud:
@@ -31,7 +33,7 @@ def depth_cloud(depth_m: np.ndarray, mask: np.ndarray, cam, crop=None, max_point
     j, i = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
     u, v = (j, i) if crop is None else ((j - crop[1]) / crop[0], (i - crop[2]) / crop[0])
     z = np.where(mask & (depth_m > 0), depth_m, np.nan)
-    P = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], -1)
+    P = back_project(u, v, z, fx, fy, cx, cy)
     dx = P[1:-1, 2:] - P[1:-1, :-2]
     dy = P[2:, 1:-1] - P[:-2, 1:-1]
     n = np.cross(dx, dy)

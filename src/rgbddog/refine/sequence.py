@@ -18,12 +18,13 @@ from ..body.params import load_params
 from ..body.rotations import matrix_to_quat, quat_multiply
 from ..body.shape_model import ShapeModel
 from ..errors import InputError
-from ..io.bvh import Motion, write_bvh
-from ..io.files import atomic_write_text
-from .fit import FitConfig, FitResult, PriorFitter, bad_frames
+from ..body.motion import Motion
+from ..io.bvh import write_bvh
+from ..files import atomic_write_text
+from .config import REFINE_MODES, FitConfig
+from .fit import FitResult, PriorFitter, bad_frames
 from .shape import estimate_dog
 
-REFINE_MODES = ("none", "prior", "prior+mesh")
 CAM_TO_BVH = np.diag([1.0, -1.0, -1.0])          # 180 degrees about x
 
 

@@ -91,7 +91,7 @@ def _noise_kernel(d, fx, fy, cx, cy, a0, ab, aang, lat_p, fly_jump, fly_p, drop0
             vy = ((y + 1 - cy) / fy * zd_ - (y - 1 - cy) / fy * zu_) * 0.5
             vz = (zd_ - zu_) * 0.5
             nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-            px, py, pz = (x - cx) / fx * z, (y - cy) / fy * z, z
+            px, py, pz = (x - cx) / fx * z, (y - cy) / fy * z, z    # camera.back_project, inlined for numba
             nn = np.sqrt(nx * nx + ny * ny + nz * nz) * np.sqrt(px * px + py * py + pz * pz)
             c = abs(nx * px + ny * py + nz * pz) / nn if nn > 0 else 1.0
             theta = np.arccos(min(c, 1.0))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import Intrinsics
+from ..camera import Intrinsics
 from .raster import rasterize
 
 DOG, FLOOR, PROP = 1, 2, 3

@@ -1,4 +1,4 @@
-"""Render a motion from a fixed camera to the files `rgbddog render` writes.
+"""Render a motion from a fixed camera to a recording (`io.recording`), as `rgbddog render` does.
 
 DIR/depth/NNNNNN.png  uint16 millimetres, 0 = no reading (NNNNNN = BVH frame index)
 DIR/mask/NNNNNN.png   uint8, 255 = dog
@@ -7,37 +7,18 @@ DIR/gt.csv            frame, in_view, then per joint x, y, z (camera frame, metr
 """
 from __future__ import annotations
 
-import io
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..body.dog import Dog
-from ..body.kinematics import forward_kinematics, linear_blend_skinning
+from ..body.motion import Motion
+from ..body.rotations import quat_to_matrix
+from ..camera import Intrinsics, orbit_pose, project
 from ..errors import InputError
-from ..io.bvh import Motion
-from ..io.files import atomic_write, atomic_write_text
-from ..io.joints_csv import GT_FIELDS, GT_PREFIX, header
-from .camera import Intrinsics, intrinsics_dict, project
-from .noise import apply_kinect_v2
-from .scene import render_depth
-
-
-def depth_png(depth_m: np.ndarray) -> bytes:
-    """Depth in metres -> 16-bit PNG bytes in millimetres (0 stays 0, clipped at 65.535 m)."""
-    from PIL import Image
-    mm = np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16)
-    buf = io.BytesIO()
-    Image.fromarray(mm).save(buf, format="PNG")
-    return buf.getvalue()
-
-
-def mask_png(mask: np.ndarray) -> bytes:
-    from PIL import Image
-    buf = io.BytesIO()
-    Image.fromarray((mask.astype(np.uint8) * 255)).save(buf, format="PNG")
-    return buf.getvalue()
+from ..io.joints_csv import write_gt
+from ..io.recording import write_frame, write_intrinsics
+from .frames import joints_in_view, render_views
 
 
 def parse_frames(spec: str | None, num_frames: int) -> range:
@@ -60,45 +41,63 @@ def parse_frames(spec: str | None, num_frames: int) -> range:
     return range(start, stop, step)
 
 
-def gt_header() -> list[str]:
-    return header(GT_PREFIX, GT_FIELDS)
+def parse_cam_pose(text: str) -> tuple[float, float, float]:
+    """'AZ,EL,DIST' -> (azimuth deg, elevation deg, distance m)."""
+    try:
+        az, el, dist = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(f"--cam-pose '{text}' must be three numbers AZ,EL,DIST") from None
+    return az, el, dist
 
 
-NOISE_MODELS = ("none", "kinect_v2", "structured_light")
+def motion_camera(motion: Motion, azimuth_deg: float, elevation_deg: float, distance: float):
+    """A camera on a sphere round the motion's mean root position: azimuth from the dog's heading in the
+    first frame (90 = its left), elevation up, distance in metres -> (R, t) world -> camera."""
+    fwd = quat_to_matrix(motion.quats[0, 0]) @ np.array([0.0, 0.0, 1.0])
+    heading = float(np.arctan2(fwd[0], fwd[2]))
+    return orbit_pose(motion.root_pos.mean(0), heading, azimuth_deg, elevation_deg, distance)
 
 
 def render_sequence(dog: Dog, motion: Motion, cam: Intrinsics, R: np.ndarray, t: np.ndarray, frames: range,
                     out_dir: Path, props=(), progress=None, noise: str = "none", seed: int = 0) -> int:
-    """Render the frames; returns how many had every joint inside the image.
-    noise: "none" (clean), "kinect_v2" (render.noise, seeded per frame by (seed, frame))
-    or "structured_light" (render.structured_light)."""
-    if noise not in NOISE_MODELS:
-        raise InputError(f"noise model '{noise}' is not one of {', '.join(NOISE_MODELS)}")
+    """Render every frame (`render.frames.render_views`) and write the recording; returns how many had
+    every joint in view. noise: as render_views, kinect_v2 seeded per frame by (seed, frame)."""
     out_dir = Path(out_dir)
     idx = np.asarray(list(frames))
-    joints, transforms = forward_kinematics(motion.offsets, motion.quats[idx], motion.root_pos[idx],
-                                            motion.translations[idx])
-    joints_cam = joints @ R.T + t
-    uv = project(joints_cam, cam)
-    joint_in = ((uv[..., 0] >= 0) & (uv[..., 0] <= cam.width - 1) & (uv[..., 1] >= 0) & (uv[..., 1] <= cam.height - 1)
-                & (joints_cam[..., 2] > 0))
-    if not joint_in.any():
+    jc = motion.joints()[idx] @ R.T + t                  # checked before any file is written
+    if not joints_in_view(jc, project(jc, cam), cam).any():
         raise InputError("the dog is outside the camera's view in every frame; check --cam-pose (azimuth, "
                          "elevation, distance) and the motion")
-    inside = joint_in.all(-1)
-    rows = []
-    for k, f in enumerate(idx):
-        verts = linear_blend_skinning(dog.vertices_common, dog.weights, transforms[k:k + 1], dog.rest_joints)[0]
-        depth, mask = render_depth(verts, dog.faces, cam, R, t, props, structured_light=noise == "structured_light")
-        if noise == "kinect_v2":
-            depth = apply_kinect_v2(depth, cam.fx, cam.fy, cam.cx, cam.cy, np.random.default_rng([seed, int(f)]))
-        name = f"{f:06d}.png"
-        atomic_write(out_dir / "depth" / name, lambda fh: fh.write(depth_png(depth)))
-        atomic_write(out_dir / "mask" / name, lambda fh: fh.write(mask_png(mask)))
-        vals = np.concatenate([joints_cam[k], uv[k]], -1).reshape(-1)
-        rows.append(f"{f},{int(inside[k])}," + ",".join(f"{v:.6f}" for v in vals))
+    in_view, joints, uv = [], [], []
+    views = render_views(dog, motion, idx, cam, [(R, t)], props, noise,
+                         noise_rng=lambda f, c: np.random.default_rng([seed, f]))
+    for k, v in enumerate(views):
+        write_frame(out_dir, v.frame, v.depth, v.mask)
+        in_view.append(v.in_view)
+        joints.append(v.joints_cam)
+        uv.append(v.uv)
         if progress is not None:
             progress(k + 1, len(idx))
-    atomic_write_text(out_dir / "intrinsics.json", json.dumps(intrinsics_dict(cam, R, t), indent=2) + "\n")
-    atomic_write_text(out_dir / "gt.csv", ",".join(gt_header()) + "\n" + "\n".join(rows) + "\n")
-    return int(inside.sum())
+    write_intrinsics(out_dir, cam, R, t)
+    write_gt(out_dir / "gt.csv", idx, in_view, joints, uv)
+    return int(sum(in_view))
+
+
+def render_motion_file(dog_spec: str, motion_path, out_dir: Path, camera=None, cam_pose: str = "90,15,3",
+                       frames: str | None = None, noise: str = "none", seed: int = 0, progress=None) -> tuple[int, int]:
+    """`rgbddog render`: a BVH (frame 0 neutral) on the dog `dog_spec` (a preset or params JSON, shaping
+    the flesh on the file's own skeleton), seen from `cam_pose` 'AZ,EL,DIST' round its mean root position
+    -> the recording in out_dir. Returns (frames written, frames with every joint in view)."""
+    from ..body.params import load_params
+    from ..camera import load_camera
+    from ..io.bvh import read_bvh
+    from ..motion.bind import dog_for_motion
+    az, el, dist = parse_cam_pose(cam_pose)
+    cam = load_camera(camera)
+    params = load_params(dog_spec)
+    motion = read_bvh(motion_path)
+    idx = parse_frames(frames, motion.num_frames)
+    dog, motion = dog_for_motion(motion, params)
+    R, t = motion_camera(motion, az, el, dist)
+    n_in = render_sequence(dog, motion, cam, R, t, idx, Path(out_dir), progress=progress, noise=noise, seed=seed)
+    return len(idx), n_in

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..camera import back_project
 from .raster import rasterize
 
 BASELINE = 0.075          # m, Kinect v1 projector-camera distance
@@ -95,7 +96,7 @@ def structured_light_depth(points_cam: np.ndarray, faces: np.ndarray, labels: np
     # shadows: the projector must see the point the camera sees
     v, u = np.nonzero(valid)
     z = depth[v, u]
-    X = np.stack([(u - cam.cx) / cam.fx * z - baseline, (v - cam.cy) / cam.fy * z, z], -1)
+    X = back_project(u, v, z, cam.fx, cam.fy, cam.cx, cam.cy) - [baseline, 0.0, 0.0]
     up = np.round(cam.fx * X[:, 0] / X[:, 2] + cam.cx).astype(int)
     vp = np.round(cam.fy * X[:, 1] / X[:, 2] + cam.cy).astype(int)
     inside = (up >= 0) & (up < W) & (vp >= 0) & (vp < H)

@@ -8,7 +8,7 @@ import numpy as np
 from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics, linear_blend_skinning
 from ..body.skeleton import PARENTS
-from ..io.bvh import Motion
+from ..body.motion import Motion
 from ..render.scene import box_mesh
 from .meshplot import draw_mesh, draw_skeleton, project
 

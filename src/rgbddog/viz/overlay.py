@@ -9,7 +9,7 @@ import numpy as np
 
 from ..body.skeleton import JOINT_NAMES, PARENTS
 from ..errors import InputError
-from ..io.files import atomic_write
+from ..files import atomic_write
 
 _LEFT, _RIGHT, _MID = (230, 60, 60), (60, 120, 235), (60, 200, 90)
 

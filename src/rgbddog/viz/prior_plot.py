@@ -7,7 +7,8 @@ import numpy as np
 import torch
 
 from ..body.dog import Dog
-from ..prior.pose_prior import PosePrior, PriorDecoder, features_to_pose
+from ..prior.features import features_to_pose
+from ..prior.pose_prior import PosePrior, PriorDecoder
 
 
 def sample_poses(prior: PosePrior, dog: Dog, n: int = 12, seed: int = 0, spread: float = 0.5):

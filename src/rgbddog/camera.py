@@ -1,4 +1,4 @@
-"""Pinhole depth cameras: intrinsics, poses, camera files.
+"""Pinhole depth cameras: intrinsics, sensors, poses, camera files, projection and back-projection.
 
 Camera frame: OpenCV axes (x right, y down, z forward), metres. World frame:
 the motion's (y up). A camera pose is the rigid map world -> camera:
@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from .errors import InputError
 
 
 @dataclass(frozen=True)
@@ -48,11 +48,26 @@ REALSENSE_D435 = Intrinsics(848, 480, 425.0, 425.0, 424.0, 240.0)
 SENSORS = {"kinect_v2": KINECT_V2, "azure_kinect": AZURE_KINECT_NFOV, "realsense_d435": REALSENSE_D435}
 
 
-def load_camera(spec: str | None) -> Intrinsics:
-    """A sensor name (kinect_v2, azure_kinect, realsense_d435), a JSON file with
-    width, height, fx, fy, cx, cy, or None for the Kinect v2."""
+def intrinsics_from_dict(d: dict, where: str = "intrinsics") -> Intrinsics:
+    """{width, height, fx, fy, cx, cy, ...} -> validated Intrinsics (other keys, e.g. a pose, ignored)."""
+    try:
+        cam = Intrinsics(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
+                         float(d["cx"]), float(d["cy"]))
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(f"{where}: missing or bad field {e}; it needs width, height, fx, fy, cx, cy") from None
+    return cam.validate()
+
+
+def load_camera(spec) -> Intrinsics:
+    """A sensor name (kinect_v2, azure_kinect, realsense_d435), a JSON file with width, height, fx, fy,
+    cx, cy, a dict of those, an Intrinsics, or None for the Kinect v2."""
     if spec is None:
         return KINECT_V2
+    if isinstance(spec, Intrinsics):
+        return spec.validate()
+    if isinstance(spec, dict):
+        return intrinsics_from_dict(spec)
+    spec = str(spec)
     if spec in SENSORS:
         return SENSORS[spec]
     path = Path(spec)
@@ -60,18 +75,11 @@ def load_camera(spec: str | None) -> Intrinsics:
         raise InputError(f"camera '{spec}' is neither a sensor ({', '.join(SENSORS)}) nor a file")
     try:
         d = json.loads(path.read_text())
-        cam = Intrinsics(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
-                         float(d["cx"]), float(d["cy"]))
     except (json.JSONDecodeError, UnicodeDecodeError):
         raise InputError(f"camera file '{spec}' is not valid JSON; it needs width, height, fx, fy, cx, cy") from None
-    except (KeyError, TypeError, ValueError) as e:
-        raise InputError(f"camera file '{spec}': missing or bad field {e}; it needs width, height, fx, fy, cx, cy") from None
-    return cam.validate()
-
-
-def intrinsics_dict(cam: Intrinsics, R: np.ndarray, t: np.ndarray) -> dict:
-    """What `rgbddog render` writes as intrinsics.json: the intrinsics and the pose."""
-    return {**asdict(cam), "R_world_to_cam": np.asarray(R).tolist(), "t_world_to_cam": np.asarray(t).tolist()}
+    if not isinstance(d, dict):
+        raise InputError(f"camera file '{spec}' is not a JSON object with width, height, fx, fy, cx, cy")
+    return intrinsics_from_dict(d, f"camera file '{spec}'")
 
 
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
@@ -106,3 +114,10 @@ def project(points_cam: np.ndarray, cam: Intrinsics) -> np.ndarray:
     """(..., 3) camera points -> (..., 2) pixel coordinates (u, v)."""
     p = np.asarray(points_cam)
     return np.stack([cam.fx * p[..., 0] / p[..., 2] + cam.cx, cam.fy * p[..., 1] / p[..., 2] + cam.cy], -1)
+
+
+def back_project(u, v, z, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """Pixels (u, v) (arrays of one shape, (0, 0) the centre of the top-left pixel) at depths z (metres,
+    along the optical axis) -> (..., 3) camera points: the inverse of `project`."""
+    u, v, z = np.asarray(u), np.asarray(v), np.asarray(z)
+    return np.stack(np.broadcast_arrays((u - cx) / fx * z, (v - cy) / fy * z, z), -1)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from ..camera import back_project
 from ..errors import InputError
 
 
@@ -43,8 +44,7 @@ def mask_from_depth(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: fl
     if not valid.any():
         raise InputError("no valid depth readings in the frame: cannot find the dog")
     v, u = np.mgrid[0:H, 0:W]
-    z = depth_m
-    pts = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], -1)
+    pts = back_project(u, v, depth_m, fx, fy, cx, cy)
     rng = np.random.default_rng(seed)
     lower = valid & (v > H / 2)
     sample = pts[lower]

@@ -5,10 +5,7 @@ import pytest
 from PIL import Image
 
 from rgbddog.errors import InputError
-from rgbddog.io.frames import frame_number, list_frames, read_depth_png
-from rgbddog.io.segment import mask_from_depth
-from rgbddog.render.camera import KINECT_V2 as cam, orbit_pose
-from rgbddog.render.scene import render_depth
+from rgbddog.io.recording import frame_number, list_frames, read_depth_png
 
 
 def test_depth_png_checks(tmp_path):
@@ -37,12 +34,3 @@ def test_listing_a_folder_needs_intrinsics(tmp_path):
     (tmp_path / "intrinsics.json").write_text(json.dumps(dict(width=512, height=424, fx=365, fy=365, cx=256, cy=212)))
     c, frames = list_frames(tmp_path)
     assert c.width == 512 and [f.frame for f in frames] == [2] and frames[0].mask is None
-
-
-def test_mask_from_depth_finds_the_dog_on_the_floor(dogs):
-    dog = dogs["beagle"]
-    R, t = orbit_pose(dog.neutral_joints[0], 0.0, 70.0, 25.0, 2.2)
-    depth, mask = render_depth(dog.neutral_vertices, dog.faces, cam, R, t)     # with the floor
-    found = mask_from_depth(depth, cam.fx, cam.fy, cam.cx, cam.cy)
-    iou = (found & mask).sum() / (found | mask).sum()
-    assert iou > 0.85, iou

@@ -1,0 +1,231 @@
+"""`predict`: depth frames -> 3D joints, refined pose and shape (paper Figs. 2-3, stages 4-5), and
+`Prediction.save`, which writes what `rgbddog predict` writes.
+
+Frames: OpenCV camera axes (x right, y down, z forward), metres; pixels (u, v) with (0, 0) the centre
+of the top-left pixel. Depth: uint16 millimetres (as in depth PNGs) or float metres, 0 = no reading.
+
+The order: read the frames once (a recording path) -> find the dog (given masks win, else
+`segment.dog_mask`) -> the network (`net.infer.predict_frames`) -> optionally the refinement
+(`refine.sequence`: shape, prior fit, mesh alignment) -> a `Prediction`. Frames that cannot be used
+are skipped with their reason; frames the refinement cannot fit keep the network's joints and are
+flagged.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..body.dog import Dog
+from ..camera import Intrinsics, load_camera, project
+from ..errors import InputError
+from ..files import atomic_write, atomic_write_text
+from ..io.joints_csv import write_joints2d, write_joints3d
+from ..io.recording import read_recording
+from ..refine.fit import FitResult
+from ..segment import dog_mask
+from ..shipped import network_path, prior_path, shape_model_path
+from .config import PredictConfig
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """One predicted sequence. F = the frames that were used (frame numbers in `frames`).
+
+    joints3d (F, 43, 3) m camera frame: refined where fitted, else the network's; joints2d (F, 43, 2)
+    their pixels; scores (F, 43) the network's map peaks (about 1 = confident); flagged (F,) frames the
+    refinement could not fit (their joints are the network's), with flag_reasons (F,) ("" if none);
+    network_joints3d / network_joints2d the network alone; mask_area (F,) dog pixels; skipped
+    ((frame, reason), ...) frames not used at all. With a refinement: dog (the fitted shape, a
+    body.Dog), shape_coefficients (PCA, None for a given dog) and fit (per-frame pose: local rotations
+    quats (F, 43, 4) with the root's body -> camera, translations (F, 43, 3), loss (F,))."""
+    frames: np.ndarray
+    joints3d: np.ndarray
+    joints2d: np.ndarray
+    scores: np.ndarray
+    flagged: np.ndarray
+    flag_reasons: tuple
+    network_joints3d: np.ndarray
+    network_joints2d: np.ndarray
+    mask_area: np.ndarray
+    skipped: tuple
+    cam: Intrinsics
+    config: PredictConfig
+    dog: Dog | None = None
+    shape_coefficients: np.ndarray | None = None
+    fit: FitResult | None = None
+    depth: np.ndarray | None = field(default=None, repr=False, compare=False)   # (F, H, W) as given, for overlays
+
+    @property
+    def refined(self) -> bool:
+        return self.fit is not None
+
+    def save(self, out_dir, meshes: bool = True, overlays: bool = True, video: str | None = None) -> list[str]:
+        """Write joints3d.csv, joints2d.csv, overlays/NNNNNN.png, an optional video (.gif or .mp4, relative
+        to out_dir) and skipped.csv; with a refinement also joints3d_network.csv, skeleton.bvh (y-up),
+        animation.glb, meshes/NNNNNN.obj and shape.json. Each file is written atomically.
+        Returns the names written."""
+        from ..viz.overlay import check_video_path
+        if video:
+            check_video_path(video)
+        out = Path(out_dir)
+        refined = _save_refinement(self, out, meshes) if self.refined else []
+        extra = {"fit_loss": self.fit.loss, "flagged": self.flagged.astype(int)} if self.refined else None
+        write_joints3d(out / "joints3d.csv", self.frames, self.joints3d, self.scores, extra)
+        write_joints2d(out / "joints2d.csv", self.frames, self.joints2d, self.scores, self.mask_area)
+        if overlays or video:
+            _save_overlays(self, out, overlays, video)
+        if self.skipped:
+            atomic_write_text(out / "skipped.csv", "frame,reason\n" + "".join(
+                f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in self.skipped))
+        return (["joints3d.csv", "joints2d.csv"] + (["overlays/"] if overlays else []) + ([video] if video else [])
+                + refined + (["skipped.csv"] if self.skipped else []))
+
+
+def _save_refinement(pred: Prediction, out: Path, meshes: bool) -> list[str]:
+    from ..refine.sequence import write_animation_glb, write_meshes, write_skeleton_bvh
+    frame_time = 1.0 / pred.config.fps
+    write_joints3d(out / "joints3d_network.csv", pred.frames, pred.network_joints3d, pred.scores)
+    write_skeleton_bvh(out / "skeleton.bvh", pred.dog, pred.fit, frame_time)
+    write_animation_glb(out / "animation.glb", pred.dog, pred.fit, frame_time)
+    n_mesh = write_meshes(out / "meshes", pred.dog, pred.fit, pred.frames) if meshes else 0
+    coeffs = pred.shape_coefficients
+    atomic_write_text(out / "shape.json", json.dumps({
+        "shape": pred.config.shape, "coefficients": None if coeffs is None else [float(c) for c in coeffs],
+        "bone_lengths_m": [float(b) for b in pred.dog.bone_lengths]}, indent=1) + "\n")
+    return ["joints3d_network.csv", "skeleton.bvh", "animation.glb", "shape.json"] + (
+        [f"meshes/ ({n_mesh} OBJ)"] if meshes else [])
+
+
+def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | None) -> None:
+    from ..viz.overlay import overlay_image, write_video
+
+    def images():                  # each overlay drawn once, for the PNGs and the video
+        for k, fr in enumerate(pred.frames):
+            img = overlay_image(depth_metres(pred.depth[k]), pred.joints2d[k])
+            if overlays:
+                atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: img.save(fh, format="PNG"))
+            yield img
+    if video:
+        write_video(out / video, images(), pred.config.fps)
+    else:
+        for _ in images():
+            pass
+
+
+# ---------------------------------------------------------------- inputs
+
+def depth_metres(depth: np.ndarray) -> np.ndarray:
+    """One depth frame, integer millimetres or float metres -> float64 metres (non-finite -> 0, no reading)."""
+    if np.issubdtype(depth.dtype, np.integer):
+        return depth.astype(np.float64) / 1000.0
+    d = depth.astype(np.float64)
+    return np.where(np.isfinite(d), d, 0.0)
+
+
+def read_inputs(depth, intrinsics=None, masks=None):
+    """What `predict` takes -> (camera, frame numbers (F,), depth (F, H, W) as given, masks: a list of
+    F given (H, W) masks or None each, skipped ((frame, reason), ...) of unreadable files)."""
+    if isinstance(depth, (str, Path)):
+        rec = read_recording(depth, intrinsics)
+        given = [m if h else None for m, h in zip(rec.masks, rec.has_mask)]
+        if masks is not None:
+            m = np.asarray(masks, dtype=bool)
+            if m.shape != rec.depth_mm.shape:
+                raise InputError(f"masks are {m.shape} but the recording's depth is {rec.depth_mm.shape}")
+            given = list(m)
+        return rec.cam, rec.frames, rec.depth_mm, given, list(rec.skipped)
+    d = np.asarray(depth)
+    d = d[None] if d.ndim == 2 else d
+    if d.ndim != 3 or not (np.issubdtype(d.dtype, np.integer) or np.issubdtype(d.dtype, np.floating)):
+        raise InputError(f"depth must be an (F, H, W) array of millimetres (integers) or metres (floats), "
+                         f"not {d.dtype} {d.shape}")
+    if intrinsics is None:
+        raise InputError("depth arrays need intrinsics: an Intrinsics, a dict, a camera JSON or a sensor name")
+    cam = load_camera(intrinsics)
+    if d.shape[1:] != (cam.height, cam.width):
+        raise InputError(f"depth frames are {d.shape[2]}x{d.shape[1]} but the intrinsics say {cam.width}x{cam.height}")
+    given = [None] * len(d)
+    if masks is not None:
+        m = np.asarray(masks, dtype=bool)
+        m = m[None] if m.ndim == 2 else m
+        if m.shape != d.shape:
+            raise InputError(f"masks are {m.shape} but the depth is {d.shape}: one (H, W) mask per frame")
+        given = list(m)
+    return cam, np.arange(len(d)), d, given, []
+
+
+# ---------------------------------------------------------------- the pipeline
+
+def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape_model=None,
+            progress=None, **options) -> Prediction:
+    """Depth frames -> `Prediction`.
+
+    depth: an (F, H, W) or (H, W) array (integer millimetres or float metres, 0 = no reading), or a
+    recording path (a folder as `rgbddog render` writes, or one 16-bit depth PNG). intrinsics: an
+    `Intrinsics`, a dict, a camera JSON path or a sensor name (kinect_v2, ...); for a recording folder
+    the default is its intrinsics.json. masks: (F, H, W) bool, or None (a recording's mask/ files where
+    present, else `segment.dog_mask` finds the dog). model, prior, shape_model: paths (default: the
+    shipped ones, `rgbddog.shipped`) or, for model and prior, loaded objects. progress(stage, done,
+    total): called as frames go through each stage. options: `PredictConfig` fields (decoder, flip,
+    scales, side_check, refine, shape, warm_start, temporal, fps, batch, device)."""
+    from ..net.infer import predict_frames
+    from ..net.model import load_model
+    cfg = PredictConfig(**options).validate()
+    cam, frames, depth_frames, given, skipped = read_inputs(depth, intrinsics, masks)
+    n_input = len(frames) + len(skipped)
+    # everything that can fail on a bad file fails here, before the long work
+    net = model if model is not None and not isinstance(model, (str, Path)) else load_model(model or network_path())
+    if cfg.refine != "none":
+        from ..body.params import load_params
+        from ..prior.pose_prior import load_prior
+        prior = prior if prior is not None and not isinstance(prior, (str, Path)) else load_prior(prior or prior_path())
+        if cfg.shape != "estimate":
+            load_params(cfg.shape)
+    report = (lambda stage: (lambda done, total: progress(stage, done, total))) if progress else (lambda stage: None)
+
+    masks_used, keep = [], []
+    seg = report("finding the dog")
+    for k in range(len(frames)):
+        try:
+            m = dog_mask(depth_metres(depth_frames[k]), cam, given[k])
+            if not m.any():
+                raise InputError("empty mask: no dog pixels")
+            masks_used.append(m)
+            keep.append(k)
+        except InputError as e:
+            skipped.append((int(frames[k]), str(e)))
+        if seg:
+            seg(k + 1, len(frames))
+    frames, depth_frames = frames[keep], depth_frames[keep]
+    out = predict_frames(net, cam, frames, lambda k: depth_metres(depth_frames[k]), masks_used, cfg.decoder,
+                         cfg.batch, cfg.device, cfg.flip, cfg.scales, cfg.side_check, progress=report("network"))
+    skipped = sorted(skipped + list(out.skipped))
+    if len(out.frames) == 0:
+        reasons = "; ".join(f"frame {fr}: {r}" for fr, r in skipped[:3])
+        raise InputError(f"no usable frame among {n_input} ({reasons})")
+    used = np.searchsorted(frames, out.frames) if len(out.frames) < len(frames) else np.arange(len(frames))
+    result = dict(frames=out.frames, scores=out.score, network_joints3d=out.joints_cam, network_joints2d=out.uv,
+                  mask_area=out.mask_area, skipped=tuple(skipped), cam=cam, config=cfg, depth=depth_frames[used])
+    n = len(out.frames)
+    if cfg.refine == "none":
+        return Prediction(joints3d=out.joints_cam, joints2d=out.uv, flagged=np.zeros(n, bool),
+                          flag_reasons=("",) * n, **result)
+
+    from ..refine.mesh_align import depth_cloud
+    from ..refine.sequence import choose_dog, refine
+    dog, coeffs = choose_dog(cfg.shape, out.joints_cam, shape_model or shape_model_path())
+    K = (cam.fx, cam.fy, cam.cx, cam.cy)
+    clouds = None
+    if cfg.refine == "prior+mesh":
+        clouds = [depth_cloud(depth_metres(depth_frames[i]), masks_used[i], K) for i in used]
+    fit = refine(out.joints_cam, out.uv, K, dog, prior, cfg.refine, clouds, cfg.fit_config(),
+                 progress=report(f"fitting ({cfg.refine})"))
+    flagged = fit.flagged
+    joints = np.where(flagged[:, None, None], out.joints_cam, fit.joints_cam)
+    uv = np.where(flagged[:, None, None], out.uv, project(joints, cam))
+    reasons = tuple("prediction unusable (NaN or collapsed joints), not refined" if f else "" for f in flagged)
+    return Prediction(joints3d=joints, joints2d=uv, flagged=flagged, flag_reasons=reasons, dog=dog,
+                      shape_coefficients=coeffs, fit=fit, **result)

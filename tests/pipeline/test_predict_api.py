@@ -1,0 +1,50 @@
+"""The Python API is what the CLI runs: rgbddog.predict on a recording gives the joints `rgbddog predict`
+writes, Prediction.save writes the same files, and arrays in give what the recording gives."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import rgbddog
+from rgbddog.cli import main
+from rgbddog.errors import InputError
+from rgbddog.io.joints_csv import read_joints3d
+from rgbddog.io.recording import read_recording
+
+
+def test_api_equals_cli(recording, tmp_path, capsys):
+    main(["predict", str(recording), "--out", str(tmp_path / "cli"), "--no-overlays", "--no-meshes"])
+    pred = rgbddog.predict(recording)                     # the CLI's defaults are the API's
+    f, j, s = read_joints3d(tmp_path / "cli" / "joints3d.csv")
+    assert (f == pred.frames).all() and np.abs(j - pred.joints3d).max() <= 1e-6      # the CSV has 6 decimals
+    fn, jn, _ = read_joints3d(tmp_path / "cli" / "joints3d_network.csv")
+    assert np.abs(jn - pred.network_joints3d).max() <= 1e-6
+    assert pred.joints3d.shape == (8, 43, 3) and pred.scores.shape == (8, 43) and pred.joints2d.shape == (8, 43, 2)
+    assert not pred.flagged.any() and pred.fit.quats.shape == (8, 43, 4) and pred.dog is not None
+    names = pred.save(tmp_path / "api", meshes=False, overlays=False)
+    assert "skeleton.bvh" in names and "shape.json" in names
+    for name in ("joints3d.csv", "joints2d.csv", "joints3d_network.csv", "skeleton.bvh", "shape.json", "animation.glb"):
+        assert (tmp_path / "api" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
+
+
+def test_arrays_in_same_as_recording(recording):
+    rec = read_recording(recording)
+    from_path = rgbddog.predict(recording, refine="none", flip=False, scales=(1.0,))
+    from_mm = rgbddog.predict(rec.depth_mm, rec.cam, rec.masks, refine="none", flip=False, scales=(1.0,))
+    from_m = rgbddog.predict(rec.depth_mm / 1000.0, {"width": 512, "height": 424, "fx": rec.cam.fx, "fy": rec.cam.fy,
+                             "cx": rec.cam.cx, "cy": rec.cam.cy}, rec.masks, refine="none", flip=False, scales=(1.0,))
+    assert np.abs(from_path.joints3d - from_mm.joints3d).max() < 1e-9
+    assert np.abs(from_path.joints3d - from_m.joints3d).max() < 1e-9
+    assert (from_mm.frames == np.arange(8)).all() and from_mm.fit is None
+    with pytest.raises(InputError, match="intrinsics"):
+        rgbddog.predict(rec.depth_mm)
+    with pytest.raises(InputError, match="decoder"):
+        rgbddog.predict(recording, decoder="argmax")
+    with pytest.raises(InputError, match="masks"):
+        rgbddog.predict(rec.depth_mm, rec.cam, rec.masks[:2])
+
+
+def test_import_does_not_load_torch():
+    code = "import rgbddog, rgbddog.cli, sys; assert 'torch' not in sys.modules, 'torch imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
