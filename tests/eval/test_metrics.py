@@ -3,27 +3,33 @@ import pytest
 
 from rgbddog.eval.metrics import format_table, head_scale, metrics_2d, metrics_3d, procrustes_align
 from rgbddog.body.rotations import rotvec_to_matrix
+from rgbddog.body.skeleton import JOINT_INDEX
 
 
-def _skeletons(dogs, n=4):
-    j = dogs["beagle"].neutral_joints
-    return np.stack([j + [0.1 * k, 0.0, 2.0] for k in range(n)])
+def _skeletons(n=4, seed=0):
+    """n synthetic 43-joint skeletons (metres, 2 m in front of the camera), each of its own size, so each
+    frame has its own head length: the metrics are pure maths, no dog mesh needed."""
+    rng = np.random.default_rng(seed)
+    size = rng.uniform(0.5, 1.5, (n, 1, 1))
+    return size * rng.normal(0.0, 0.2, (n, 43, 3)) + [0.0, 0.0, 2.0]
 
 
-def test_procrustes_recovers_a_similarity_transform(dogs):
-    gt = _skeletons(dogs)
-    R = rotvec_to_matrix(np.array([0.3, -1.1, 0.4]))
-    pred = 1.7 * gt @ R.T + [0.5, -0.2, 3.0]
+def test_procrustes_recovers_a_similarity_transform():
+    gt = _skeletons()
+    R = rotvec_to_matrix(np.array([[0.3, -1.1, 0.4], [2.5, 0.1, -0.7], [0.0, 0.0, 3.0], [-1.2, 0.8, 0.2]]))
+    scale = np.array([1.7, 0.6, 1.0, 2.3])[:, None, None]             # a different transform per frame
+    pred = scale * np.einsum("fij,fkj->fki", R, gt) + [[[0.5, -0.2, 3.0]], [[-1.0, 0.4, 0.2]], [[0, 0, 0]], [[2, 2, 2]]]
     assert np.abs(procrustes_align(pred, gt) - gt).max() < 1e-9
     m = metrics_3d(pred, gt)
     assert m["PA-MPJPE"]["All"] < 1e-8 and m["PA-PCK3D"]["All"] == 1.0
     assert m["MPJPE"]["All"] > 1.0                      # rotation and scale are errors without alignment
 
 
-def test_head_units_and_pck_threshold(dogs):
-    gt = _skeletons(dogs)
+def test_head_units_and_pck_threshold():
+    gt = _skeletons()
     s = head_scale(gt)
-    head = np.linalg.norm(gt[:, 19] - gt[:, 20], axis=-1)
+    head = np.linalg.norm(gt[:, JOINT_INDEX["head"]] - gt[:, JOINT_INDEX["nose"]], axis=-1)
+    assert np.ptp(head) > 0.05                                  # the frames' head bones differ: per-frame units
     assert np.allclose(s * head, 2.0)
     # every joint but the root moved by 0.9 head units: PCK counts them, 1.1 units does not
     for shift, pck in ((0.9, 1.0), (1.1, 1 / 43)):

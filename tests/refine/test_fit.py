@@ -5,7 +5,9 @@ from scipy.spatial.transform import Rotation
 
 from rgbddog.body.kinematics import forward_kinematics
 from rgbddog.motion.generate import ActionSpec, generate
-from rgbddog.refine.fit import FitConfig, PriorFitter, bad_frames, best_rotation, joint_weights, rotvec_to_matrix_torch
+from rgbddog.body.rotations import best_rotation, rotvec_to_matrix_torch
+from rgbddog.refine.config import FitConfig
+from rgbddog.refine.fit import PriorFitter, bad_frames, joint_weights
 
 CAM = (365.0, 365.0, 256.0, 212.0)
 
@@ -24,11 +26,11 @@ def test_rotations():
 def setup(dogs):
     """The shipped prior and a new walk of a German shepherd (not a prior dog) from a camera, with 5 cm noise.
     (A prior fitted here on a few poses varies too much from run to run for a bound.)"""
-    from rgbddog.cli import DEFAULT_PRIOR
+    from rgbddog.shipped import prior_path
     from rgbddog.prior.pose_prior import load_prior
-    from rgbddog.render.camera import orbit_pose
+    from rgbddog.camera import orbit_pose
     dog = dogs["german_shepherd"]
-    prior = load_prior(DEFAULT_PRIOR)
+    prior = load_prior(prior_path())
     test = generate(dog, ActionSpec("walk", 2.0, seed=7))[0]
     f = np.arange(0, test.num_frames, 8)
     J, _ = forward_kinematics(test.offsets, test.quats[f], test.root_pos[f], test.translations[f])
@@ -70,9 +72,16 @@ def test_warm_start_and_temporal_term(setup):
     dog, prior, gt, noisy, uv = setup
     cold = PriorFitter(prior, dog, FitConfig()).fit(noisy, uv, CAM)
     warm = PriorFitter(prior, dog, FitConfig(warm_start=True, temporal=0.5)).fit(noisy, uv, CAM)
-    e_cold, e_warm = _err_mm(cold.joints_cam, gt), _err_mm(warm.joints_cam, gt)
-    print(f"cold {e_cold:.1f} mm, warm + temporal {e_warm:.1f} mm")
-    assert e_warm < _err_mm(noisy, gt)
+    e_noisy, e_cold, e_warm = _err_mm(noisy, gt), _err_mm(cold.joints_cam, gt), _err_mm(warm.joints_cam, gt)
+    print(f"noisy {e_noisy:.1f} mm, cold {e_cold:.1f} mm, warm + temporal {e_warm:.1f} mm")
+    # Warm start (15 steps from the previous frame, a cold refit past 1.5x its loss) with the temporal term
+    # tied to the previous fit is a tracking mode: it must still remove noise and stay near the batched
+    # cold fit, not drift off. These frames are 7.5 fps apart, where docs/prior.md measured warm start
+    # losing to the cold fit, so the bound is relative. Measured (seed 0, this input): noisy 80.0 mm,
+    # cold 53.1 mm (0.66 x noisy), warm + temporal 73.3 mm (1.38 x cold); noise seeds 1 and 2: 1.33 and
+    # 1.30 x cold. With 3 warm steps instead of 15 it was 78.3 mm (1.47 x cold).
+    assert e_cold < 0.75 * e_noisy, (e_noisy, e_cold)
+    assert e_warm < min(e_noisy, 1.5 * e_cold), (e_noisy, e_cold, e_warm)
 
 
 def test_joint_weights_follow_bone_deviation(setup):

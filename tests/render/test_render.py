@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from rgbddog.cli import main
 from rgbddog.errors import InputError
-from rgbddog.render.camera import KINECT_V2, Intrinsics, load_camera, look_at, orbit_pose, project
+from rgbddog.camera import KINECT_V2, Intrinsics, load_camera, look_at, orbit_pose, project
 from rgbddog.render.raster import rasterize
 from rgbddog.render.scene import render_depth
 
@@ -75,16 +76,33 @@ def test_camera_files(tmp_path):
             load_camera(str(tmp_path / "b.json"))
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "rgbddog", *args], capture_output=True, text=True)
+@pytest.fixture(scope="module")
+def walk_bvh(tmp_path_factory):
+    """A 0.5 s beagle walk (31 frames), generated once for this module's CLI tests."""
+    bvh = tmp_path_factory.mktemp("walk") / "m.bvh"
+    main(["motion", "generate", "walk", "--dog", "beagle", "--seconds", "0.5", "--out", str(bvh)])
+    return bvh
 
 
-def test_render_cli_writes_the_documented_files(tmp_path):
-    bvh = tmp_path / "m.bvh"
-    assert run("motion", "generate", "walk", "--dog", "beagle", "--seconds", "0.5", "--out", str(bvh)).returncode == 0
-    r = run("render", "--dog", "beagle", "--motion", str(bvh), "--cam-pose", "60,20,2.5", "--frames", "0:100:10",
-            "--out", str(tmp_path / "out"))
-    assert r.returncode == 0, r.stderr
+def _exit_code_and_stderr(capsys, argv):
+    """main(argv) in-process, for bad input: (its SystemExit code, what it wrote to stderr)."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    return e.value.code, capsys.readouterr().err
+
+
+def _the_error_line(stderr):
+    """stderr is exactly one 'error: ...' line (the progress bar starts only with the work, after the
+    input checks). Anything else (a traceback, a bar's label, a second line) fails."""
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), stderr
+    return lines[-1]
+
+
+def test_render_cli_writes_the_documented_files(tmp_path, walk_bvh):
+    main(["render", "--dog", "beagle", "--motion", str(walk_bvh), "--cam-pose", "60,20,2.5", "--frames", "0:100:10",
+          "--out", str(tmp_path / "out")])
     out = tmp_path / "out"
     names = sorted(p.name for p in (out / "depth").iterdir())
     assert names == [f"{i:06d}.png" for i in range(0, 31, 10)]           # STOP past the end: to the end
@@ -102,14 +120,26 @@ def test_render_cli_writes_the_documented_files(tmp_path):
     assert m[int(round(v)), int(round(u))] == 255
 
 
-def test_render_cli_bad_input(tmp_path):
-    bvh = tmp_path / "m.bvh"
-    run("motion", "generate", "walk", "--dog", "beagle", "--seconds", "0.5", "--out", str(bvh))
+def test_render_cli_bad_input(tmp_path, walk_bvh, capsys):
     (tmp_path / "cam.json").write_text("{}")
-    r = run("render", "--dog", "beagle", "--motion", str(bvh), "--camera", str(tmp_path / "cam.json"), "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "camera file" in r.stderr
-    r = run("render", "--dog", "beagle", "--motion", str(bvh), "--cam-pose", "90,95,3", "--out", str(tmp_path / "o2"))
-    assert r.returncode == 2 and "elevation" in r.stderr and not (tmp_path / "o2").exists()
+    code, err = _exit_code_and_stderr(capsys, ["render", "--dog", "beagle", "--motion", str(walk_bvh), "--camera",
+                                               str(tmp_path / "cam.json"), "--out", str(tmp_path / "o")])
+    assert code == 2 and "camera file" in _the_error_line(err) and not (tmp_path / "o").exists()
+    code, err = _exit_code_and_stderr(capsys, ["render", "--dog", "beagle", "--motion", str(walk_bvh), "--cam-pose",
+                                               "90,95,3", "--out", str(tmp_path / "o2")])
+    assert code == 2 and "elevation" in _the_error_line(err) and not (tmp_path / "o2").exists()
+
+
+def test_render_cli_bad_input_in_a_real_process(tmp_path):
+    """The one subprocess test: only a real `python -m rgbddog` shows what a user sees -- the entry point
+    (__main__), the process's exit status and everything on stderr (nothing escapes main(): no traceback,
+    no stray warnings). Failing on the camera file, before any motion is read, keeps it to ~3 s."""
+    (tmp_path / "cam.json").write_text("{}")
+    r = subprocess.run([sys.executable, "-m", "rgbddog", "render", "--dog", "beagle", "--motion",
+                        str(tmp_path / "unread.bvh"), "--camera", str(tmp_path / "cam.json"), "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and r.stdout == "", r.stderr
+    assert _the_error_line(r.stderr).startswith("error: camera file ") and not (tmp_path / "o").exists()
 
 
 def test_a_camera_looking_away_is_refused_before_writing(tmp_path, dogs):
