@@ -36,16 +36,13 @@ def test_shipped_model_accuracy(recording, tmp_path, capsys):
     assert m["PA-MPJPE"]["All"] < 0.58 and m["PA-PCK3D"]["All"] > 0.86, m["PA-MPJPE"]
 
 
-def test_predict_option_defaults_are_the_library_defaults():
+def test_predict_options_are_the_config_fields():
     from dataclasses import fields
     from rgbddog.cli import cli
     from rgbddog.pipeline.config import PredictConfig, parse_scales
     options = {p.name: p for p in cli.commands["predict"].params}
-    names = {"refine": "refine_mode"}
-    for f in fields(PredictConfig):
-        if f.name in ("batch", "device"):             # library-only knobs
-            continue
-        default = options[names.get(f.name, f.name)].default
+    for f in fields(PredictConfig):                  # built from the fields: same names, same defaults
+        default = options[f.name].default
         assert (parse_scales(default) if f.name == "scales" else default) == f.default, f.name
 
 

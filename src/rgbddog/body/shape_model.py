@@ -147,3 +147,21 @@ def build_shape_model(dogs: list[Dog]) -> ShapeModel:
     weights = limit_influences(np.mean([d.weights for d in dogs], axis=0))
     return ShapeModel(mean, Vt[:K], stddevs, scales, faces, weights, tuple(d.name for d in dogs))
 
+
+def shape_model_from_presets(exclude=(), n_random: int = 0, seed: int = 0, progress=None) -> tuple[ShapeModel, int]:
+    """`rgbddog shape-model build`: every breed preset but `exclude`, plus `n_random` random dogs (seeds
+    seed, seed+1, ...) -> (the model, the number of dogs). progress(done, total) as dogs are built."""
+    from .dog import make_dog
+    from .params import PRESET_NAMES, preset, random_params
+    if n_random < 0:
+        raise InputError("--random must be 0 or more")
+    unknown = set(exclude) - set(PRESET_NAMES)
+    if unknown:
+        raise InputError(f"--exclude: unknown preset(s) {', '.join(sorted(unknown))}; see 'rgbddog dog list'")
+    specs = [preset(n) for n in PRESET_NAMES if n not in exclude] + [random_params(seed + i) for i in range(n_random)]
+    dogs = []
+    for p in specs:
+        dogs.append(make_dog(p))
+        if progress:
+            progress(len(dogs), len(specs))
+    return build_shape_model(dogs), len(dogs)

@@ -68,6 +68,13 @@ class RetargetReport:
     penetration_mm: float        # deepest joint below the ground
     frames: int
 
+    def summary(self) -> str:
+        """Two lines for people: foot quality and error per group, then the mapped joints' error (last)."""
+        g = self.group_mean_mm
+        return (f"foot skating {self.skating_mm:.2f} mm/frame, floor penetration {self.penetration_mm:.1f} mm; "
+                f"per group Head {g['Head']:.1f}, Body {g['Body']:.1f}, Tail {g['Tail']:.1f} mm\n"
+                f"retargeting error over mapped joints: mean {self.mean_mm:.1f} mm, max {self.max_mm:.1f} mm")
+
 
 def _bone_angles(joints, targets) -> float:
     """Mean angle (degrees) between corresponding mapped bones: proportion-free."""

@@ -3,26 +3,39 @@ from these fields and defaults, and `rgbddog.predict(..., **options)` takes the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from ..errors import InputError
 from ..net.config import DECODER_NAMES, DEFAULT_DECODER, DEFAULT_SCALES
 from ..refine.config import DEFAULT_REFINE, REFINE_MODES, FitConfig
 
 
+def _opt(default, help: str, **more):
+    return field(default=default, metadata={"help": help, **more})
+
+
 @dataclass(frozen=True)
 class PredictConfig:
-    decoder: str = DEFAULT_DECODER          # net.config.DECODER_NAMES
-    flip: bool = True                       # average with the mirrored crop (2x the network time)
-    scales: tuple[float, ...] = DEFAULT_SCALES   # crop zooms averaged over (one network pass each)
-    side_check: bool = True                 # exchange leg chains put on the wrong side of the body
-    refine: str = DEFAULT_REFINE            # refine.config.REFINE_MODES
-    shape: str = "estimate"                 # the dog for the refinement: estimate, a preset or a params JSON
-    warm_start: bool = FitConfig.warm_start     # fit frames in order, each from the previous one
-    temporal: float = FitConfig.temporal        # weight of the smoothness term between consecutive frames
-    fps: float = 30.0                       # frame rate written to skeleton.bvh, animation.glb and videos
-    batch: int = 16                         # frames per network batch
-    device: str = "cpu"
+    """One prediction run. Each field is a `rgbddog predict` option (`side_check` -> `--side-check`) with
+    its help in the metadata, and a keyword of `rgbddog.predict`."""
+    decoder: str = _opt(DEFAULT_DECODER, "soft: sub-pixel soft-argmax (measured better); paper: argmax + "
+                        "quarter-pixel offset.", choices=DECODER_NAMES)
+    flip: bool = _opt(True, "Average with the mirrored crop (test-time augmentation, 2x the network time).")
+    scales: tuple = _opt(DEFAULT_SCALES, "Crop zooms to average over (test-time augmentation, one network pass "
+                         "each); '1' for none.")
+    side_check: bool = _opt(True, "Exchange left/right leg chains the network put on the wrong side of the body.")
+    refine: str = _opt(DEFAULT_REFINE, "prior: fit the H-GPLVM pose prior to the network's joints; prior+mesh: "
+                       "also align the dog's mesh to the depth points (docs/prior.md: the measured choice).",
+                       choices=REFINE_MODES)
+    shape: str = _opt("estimate", "The dog's shape for the refinement: 'estimate' (from the predicted bone "
+                      "lengths), a preset or a params JSON.")
+    warm_start: bool = _opt(FitConfig.warm_start, "Fit frames in order, each from the previous one (else all "
+                            "frames together, batched).")
+    temporal: float = _opt(FitConfig.temporal, "Weight of the temporal smoothness term between consecutive "
+                           "frames (0 for unrelated frames).")
+    fps: float = _opt(30.0, "Frame rate written to skeleton.bvh, animation.glb and the video.")
+    batch: int = _opt(16, "Frames per network batch.")
+    device: str = _opt("cpu", "Where the network runs: cpu, cuda, cuda:1, ...")
 
     def validate(self) -> "PredictConfig":
         """One-line InputErrors naming the option and the fix; returns self."""
