@@ -29,7 +29,8 @@ from .model import StackedHourglass
 @dataclass(frozen=True)
 class NetworkJoints:
     """The network's joints for the frames it could use."""
-    frames: np.ndarray          # (F,) frame numbers of the frames that were processed
+    index: np.ndarray           # (F,) positions of those frames in the input
+    frames: np.ndarray          # (F,) their frame numbers
     joints_cam: np.ndarray      # (F, 43, 3) metres, camera frame
     uv: np.ndarray              # (F, 43, 2) full-image pixels
     score: np.ndarray           # (F, 43) peak heights of the maps (about 1 = confident)
@@ -150,7 +151,7 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, ma
     if decoder not in DECODERS:
         raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
     cfg = model.cfg
-    out = {k: [] for k in ("frames", "joints_cam", "uv", "score", "mask_area")}
+    out = {k: [] for k in ("index", "frames", "joints_cam", "uv", "score", "mask_area")}
     skipped = []
     pending = []
 
@@ -161,6 +162,7 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, ma
         crops = np.array([[p[2].a, p[2].bx, p[2].by] for p in pending])
         jc, uv, score = camera_joints(j_in, score, crops, np.array([p[3] for p in pending]),
                                       np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(pending), 1)), cfg, side_check)
+        out["index"] += [p[5] for p in pending]
         out["frames"] += [p[0] for p in pending]
         out["mask_area"] += [p[4] for p in pending]
         out["joints_cam"] += list(jc)
@@ -171,7 +173,7 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, ma
     for k, fr in enumerate(frames):
         try:
             x, tf, ref = prepare_frame(depth_m(k), masks[k], model)
-            pending.append((int(fr), x, tf, ref, int(masks[k].sum())))
+            pending.append((int(fr), x, tf, ref, int(masks[k].sum()), k))
         except InputError as e:
             skipped.append((int(fr), str(e)))
         if len(pending) == batch:
@@ -180,6 +182,6 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, ma
             progress(k + 1, len(frames))
     flush()
     empty = np.zeros((0, 43, 3)), np.zeros((0, 43, 2)), np.zeros((0, 43))
-    return NetworkJoints(np.array(out["frames"], dtype=int), *(np.stack(out[k]) if out["frames"] else e
+    return NetworkJoints(np.array(out["index"], dtype=int), np.array(out["frames"], dtype=int), *(np.stack(out[k]) if out["frames"] else e
                          for k, e in zip(("joints_cam", "uv", "score"), empty)),
                          np.array(out["mask_area"], dtype=int), tuple(skipped))

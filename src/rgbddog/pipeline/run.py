@@ -159,6 +159,24 @@ def read_inputs(depth, intrinsics=None, masks=None):
 
 # ---------------------------------------------------------------- the pipeline
 
+def find_dogs(cam: Intrinsics, frames, depth, given, progress=None):
+    """The dog's mask in each frame (`segment.dog_mask`: a given mask wins) -> (positions of the frames with
+    a dog, their masks, ((frame, reason), ...) for the others)."""
+    keep, masks, skipped = [], [], []
+    for k in range(len(frames)):
+        try:
+            m = dog_mask(depth_metres(depth[k]), cam, given[k])
+            if not m.any():
+                raise InputError("empty mask: no dog pixels")
+            keep.append(k)
+            masks.append(m)
+        except InputError as e:
+            skipped.append((int(frames[k]), str(e)))
+        if progress:
+            progress(k + 1, len(frames))
+    return np.array(keep, dtype=int), masks, skipped
+
+
 def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape_model=None,
             progress=None, **options) -> Prediction:
     """Depth frames -> `Prediction`.
@@ -174,7 +192,7 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
     from ..net.infer import predict_frames
     from ..net.model import load_model
     cfg = PredictConfig(**options).validate()
-    cam, frames, depth_frames, given, skipped = read_inputs(depth, intrinsics, masks)
+    cam, frames, depth, given, skipped = read_inputs(depth, intrinsics, masks)
     n_input = len(frames) + len(skipped)
     # everything that can fail on a bad file fails here, before the long work
     net = model if model is not None and not isinstance(model, (str, Path)) else load_model(model or network_path())
@@ -184,35 +202,22 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
         prior = prior if prior is not None and not isinstance(prior, (str, Path)) else load_prior(prior or prior_path())
         if cfg.shape != "estimate":
             load_params(cfg.shape)
-    report = (lambda stage: (lambda done, total: progress(stage, done, total))) if progress else (lambda stage: None)
+    stage = (lambda name: (lambda done, total: progress(name, done, total))) if progress else (lambda name: None)
 
-    masks_used, keep = [], []
-    seg = report("finding the dog")
-    for k in range(len(frames)):
-        try:
-            m = dog_mask(depth_metres(depth_frames[k]), cam, given[k])
-            if not m.any():
-                raise InputError("empty mask: no dog pixels")
-            masks_used.append(m)
-            keep.append(k)
-        except InputError as e:
-            skipped.append((int(frames[k]), str(e)))
-        if seg:
-            seg(k + 1, len(frames))
-    frames, depth_frames = frames[keep], depth_frames[keep]
-    out = predict_frames(net, cam, frames, lambda k: depth_metres(depth_frames[k]), masks_used, cfg.decoder,
-                         cfg.batch, cfg.device, cfg.flip, cfg.scales, cfg.side_check, progress=report("network"))
-    skipped = sorted(skipped + list(out.skipped))
+    keep, dog_masks, no_dog = find_dogs(cam, frames, depth, given, stage("finding the dog"))
+    frames, depth = frames[keep], depth[keep]
+    out = predict_frames(net, cam, frames, lambda k: depth_metres(depth[k]), dog_masks, cfg.decoder, cfg.batch,
+                         cfg.device, cfg.flip, cfg.scales, cfg.side_check, progress=stage("network"))
+    skipped = tuple(sorted(skipped + no_dog + list(out.skipped)))
     if len(out.frames) == 0:
         reasons = "; ".join(f"frame {fr}: {r}" for fr, r in skipped[:3])
         raise InputError(f"no usable frame among {n_input} ({reasons})")
-    used = np.searchsorted(frames, out.frames) if len(out.frames) < len(frames) else np.arange(len(frames))
-    result = dict(frames=out.frames, scores=out.score, network_joints3d=out.joints_cam, network_joints2d=out.uv,
-                  mask_area=out.mask_area, skipped=tuple(skipped), cam=cam, config=cfg, depth=depth_frames[used])
     n = len(out.frames)
+    common = dict(frames=out.frames, scores=out.score, network_joints3d=out.joints_cam, network_joints2d=out.uv,
+                  mask_area=out.mask_area, skipped=skipped, cam=cam, config=cfg, depth=depth[out.index])
     if cfg.refine == "none":
         return Prediction(joints3d=out.joints_cam, joints2d=out.uv, flagged=np.zeros(n, bool),
-                          flag_reasons=("",) * n, **result)
+                          flag_reasons=("",) * n, **common)
 
     from ..refine.mesh_align import depth_cloud
     from ..refine.sequence import choose_dog, refine
@@ -220,12 +225,12 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
     K = (cam.fx, cam.fy, cam.cx, cam.cy)
     clouds = None
     if cfg.refine == "prior+mesh":
-        clouds = [depth_cloud(depth_metres(depth_frames[i]), masks_used[i], K) for i in used]
+        clouds = [depth_cloud(depth_metres(depth[i]), dog_masks[i], K) for i in out.index]
     fit = refine(out.joints_cam, out.uv, K, dog, prior, cfg.refine, clouds, cfg.fit_config(),
-                 progress=report(f"fitting ({cfg.refine})"))
-    flagged = fit.flagged
+                 progress=stage(f"fitting ({cfg.refine})"))
+    flagged = fit.flagged             # frames the fit could not use keep the network's joints
     joints = np.where(flagged[:, None, None], out.joints_cam, fit.joints_cam)
     uv = np.where(flagged[:, None, None], out.uv, project(joints, cam))
     reasons = tuple("prediction unusable (NaN or collapsed joints), not refined" if f else "" for f in flagged)
     return Prediction(joints3d=joints, joints2d=uv, flagged=flagged, flag_reasons=reasons, dog=dog,
-                      shape_coefficients=coeffs, fit=fit, **result)
+                      shape_coefficients=coeffs, fit=fit, **common)
