@@ -82,7 +82,7 @@ def _config_options(config_cls) -> list:
             options.append(click.Option([f.name, flag], type=_Zooms(), show_default=True, help=help_,
                                         default=",".join(f"{v:g}" for v in f.default)))
         else:
-            kind = click.Choice(f.metadata["choices"]) if "choices" in f.metadata else type(f.default)
+            kind = click.Choice(f.metadata["choices"]) if "choices" in f.metadata else f.metadata.get("type", type(f.default))
             options.append(click.Option([f.name, flag], type=kind, default=f.default, show_default=True, help=help_))
     return options
 
@@ -134,11 +134,11 @@ def dog_random(seed, out, name):
 @click.argument("dog_spec", metavar="NAME_OR_PARAMS_JSON")
 @click.option("--out", "out_dir", **_OUT_DIR, help="Folder to write into.")
 def dog_export(dog_spec, out_dir):
-    """Write DIR/<name>.obj (neutral mesh), .bvh (neutral skeleton) and .npz (faces, weights, parents...)."""
-    from .body.dog import make_dog
-    from .body.params import load_params
+    """Write DIR/<name>.obj (neutral mesh), .bvh (neutral skeleton) and .npz (faces, weights, parents...).
+    The dog: a preset, a params JSON or the shape.json of a prediction."""
+    from .body.params import dog_from_spec
     from .io.export import export_dog
-    for path in export_dog(make_dog(load_params(dog_spec)), Path(out_dir)):
+    for path in export_dog(dog_from_spec(dog_spec)[0], Path(out_dir)):
         click.echo(f"wrote {path}")
 
 
@@ -191,15 +191,14 @@ def motion():
 @click.option("--out", **_OUT_FILE, help="BVH to write (frame 0: neutral pose).")
 def motion_import(capture, dog_spec, out):
     """Retarget a 27-joint motion capture (AI4Animation format) to a dog; prints the error last."""
-    from .body.dog import make_dog
-    from .body.params import load_params
+    from .body.params import dog_from_spec
     from .io.bvh import write_bvh
     from .motion.bind import with_neutral_first
     from .motion.mocap import load_joint_positions
     from .motion.retarget import retarget_capture
     _out_file(out, ".bvh")
     positions = load_joint_positions(capture)
-    target = None if dog_spec == "captured" else make_dog(load_params(dog_spec))
+    target = None if dog_spec == "captured" else dog_from_spec(dog_spec)[0]
     with _Progress() as p:
         m, report, dog = retarget_capture(positions, target, progress=p.bar("retargeting"))
     write_bvh(out, with_neutral_first(dog, m))
@@ -216,14 +215,13 @@ def motion_import(capture, dog_spec, out):
 @click.option("--out", **_OUT_FILE, help="BVH to write (frame 0: neutral pose).")
 def motion_generate(action, dog_spec, seconds, seed, speed, turn, out):
     """Generate an action: walk, trot, jump, poles, table, sit, lie_down, look_around, turn, shake, tail_wag."""
-    from .body.dog import make_dog
-    from .body.params import load_params
+    from .body.params import dog_from_spec
     from .io.bvh import write_bvh
     from .motion.bind import with_neutral_first
     from .motion.generate import ActionSpec, generate
     _out_file(out, ".bvh")
     spec = ActionSpec(action, seconds, speed, turn, seed).validate()
-    dog = make_dog(load_params(dog_spec))
+    dog, _ = dog_from_spec(dog_spec)
     m, _ = generate(dog, spec)
     write_bvh(out, with_neutral_first(dog, m))
     click.echo(f"wrote {out}: {action}, {m.num_frames} frames at {1 / m.frame_time:.0f} fps for {dog.name}")
@@ -380,6 +378,20 @@ def evaluate_cmd(pred_dir, gt_path, name, method):
     click.echo(f"wrote {write_metrics(pred_dir, metrics)}")
 
 
+@cli.command("export")
+@click.argument("pred_dir", metavar="PRED", type=click.Path(file_okay=False))
+@click.option("--format", "fmt", type=click.Choice(["anipose", "dlc"]), required=True,
+              help="anipose: 3D CSV (as 'anipose triangulate' writes); dlc: DeepLabCut 2D .csv or .h5.")
+@click.option("--out", **_OUT_FILE, help="File to write: .csv (anipose, dlc) or .h5 (dlc, needs rgbddog[export]).")
+@click.option("--units", type=click.Choice(["mm", "m"]), default="mm", show_default=True,
+              help="anipose: unit of x, y, z and error.")
+def export_cmd(pred_dir, fmt, out, units):
+    """A folder written by predict -> another tool's track file: Anipose 3D (camera frame, joints3d.csv) or
+    DeepLabCut 2D (pixels, joints2d.csv). See docs/exports.md."""
+    from .io.tracks import export_tracks
+    click.echo(f"wrote {export_tracks(pred_dir, fmt, out, units)}")
+
+
 # ------------------------------------------------------------------ prior
 
 @cli.group()
@@ -424,14 +436,13 @@ def prior_train(motion_paths, out, max_poses, iters, no_mirror, seed):
 @click.option("--out", **_OUT_FILE, help="PNG to write.")
 def prior_samples(prior_path, dog_spec, count, seed, out):
     """Draw poses sampled from the prior's root latent space, decoded down the tree, as a PNG."""
-    from .body.dog import make_dog
-    from .body.params import load_params
+    from .body.params import dog_from_spec
     from .prior.pose_prior import load_prior
     from .shipped import prior_path as shipped_prior
     from .viz.prior_plot import prior_samples_png
     if not out.endswith(".png") or not 1 <= count <= 64:
         raise InputError("--out must end in .png and -n be 1..64")
-    png = prior_samples_png(load_prior(prior_path or shipped_prior()), make_dog(load_params(dog_spec)), count, seed=seed)
+    png = prior_samples_png(load_prior(prior_path or shipped_prior()), dog_from_spec(dog_spec)[0], count, seed=seed)
     _write(out, png, f": {count} poses from the prior's root latent space")
 
 

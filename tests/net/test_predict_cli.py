@@ -44,6 +44,8 @@ def test_predict_options_are_the_config_fields():
     for f in fields(PredictConfig):                  # built from the fields: same names, same defaults
         default = options[f.name].default
         assert (parse_scales(default) if f.name == "scales" else default) == f.default, f.name
+    parsed = cli.commands["predict"].make_context("predict", ["rec", "--out", "o", "--fps", "12.5", "--scales", "1"]).params
+    assert parsed["fps"] == 12.5 and parsed["scales"] == (1.0,) and parsed["refine"] == PredictConfig.refine
 
 
 def test_bad_inputs(recording, tmp_path, capsys):

@@ -22,6 +22,7 @@ def test_api_equals_cli(recording, tmp_path, capsys):
     assert np.abs(jn - pred.network_joints3d).max() <= 1e-6
     assert pred.joints3d.shape == (8, 43, 3) and pred.scores.shape == (8, 43) and pred.joints2d.shape == (8, 43, 2)
     assert not pred.flagged.any() and pred.fit.quats.shape == (8, 43, 4) and pred.dog is not None
+    assert pred.config.fps == 2.0                         # the recording's (intrinsics.json), not 30
     names = pred.save(tmp_path / "api", meshes=False, overlays=False)
     assert "skeleton.bvh" in names and "shape.json" in names
     for name in ("joints3d.csv", "joints2d.csv", "joints3d_network.csv", "skeleton.bvh", "shape.json", "animation.glb"):
@@ -43,6 +44,21 @@ def test_arrays_in_same_as_recording(recording):
         rgbddog.predict(recording, decoder="argmax")
     with pytest.raises(InputError, match="masks"):
         rgbddog.predict(rec.depth_mm, rec.cam, rec.masks[:2])
+
+
+def test_explicit_fps_overrides_the_recordings(recording, tmp_path):
+    from PIL import Image
+    from rgbddog.io.bvh import read_bvh
+    pred = rgbddog.predict(recording, refine="prior", flip=False, scales=(1.0,), fps=12.5)
+    assert pred.config.fps == 12.5
+    pred.save(tmp_path, meshes=False, overlays=False, video="v.gif")
+    assert abs(read_bvh(tmp_path / "skeleton.bvh").frame_time - 0.08) < 1e-9
+    with Image.open(tmp_path / "v.gif") as gif:
+        assert gif.info["duration"] == 80
+    arrays = rgbddog.predict(read_recording(recording).depth_mm, "kinect_v2", refine="none", flip=False, scales=(1.0,))
+    assert arrays.config.fps == 30.0                      # no recording rate: the default
+    with pytest.raises(InputError, match="--fps"):
+        rgbddog.predict(recording, fps=0)
 
 
 def test_import_does_not_load_torch():

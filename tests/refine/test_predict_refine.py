@@ -20,18 +20,26 @@ def _pa_mpjpe(pred_dir, gt_path):
 def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
     assert prior_path().stat().st_size < 5e6 and shape_model_path().stat().st_size < 8e6
     net, ref = tmp_path / "net", tmp_path / "ref"
-    main(["predict", str(recording), "--out", str(net), "--refine", "none", "--no-overlays"])
+    main(["predict", str(recording), "--out", str(net), "--refine", "none", "--no-overlays", "--video", "v.gif"])
     main(["predict", str(recording), "--out", str(ref), "--refine", "prior+mesh", "--no-overlays"])
     out = capsys.readouterr().out
     assert "skeleton.bvh" in out and "meshes/ (8 OBJ)" in out
     m = read_bvh(ref / "skeleton.bvh")
     assert m.quats.shape == (8, 43, 4) and np.isfinite(m.root_pos).all()
+    assert abs(m.frame_time - 0.5) < 1e-9            # the recording's 2 fps (10 fps sample, every 5th frame)
     assert len(list((ref / "meshes").glob("*.obj"))) == 8
     data = (ref / "animation.glb").read_bytes()
     doc = json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])       # the glb's JSON chunk
-    assert doc["accessors"][doc["animations"][0]["samplers"][0]["input"]]["count"] == 8      # 8 frames
+    times = doc["accessors"][doc["animations"][0]["samplers"][0]["input"]]
+    assert times["count"] == 8 and abs(times["max"][0] - 3.5) < 1e-6       # 8 frames, 0.5 s apart
+    from PIL import Image
+    with Image.open(net / "v.gif") as gif:
+        assert gif.n_frames == 8 and gif.info["duration"] == 500               # ms per frame at 2 fps
     shape = json.loads((ref / "shape.json").read_text())
     assert shape["shape"] == "estimate" and len(shape["coefficients"]) == SHAPE_COEFFS
+    from rgbddog.body.params import dog_from_spec
+    dog, coeffs = dog_from_spec(str(ref / "shape.json"))           # the same dog, as --shape takes it
+    assert np.abs(dog.bone_lengths - shape["bone_lengths_m"]).max() < 1e-6 and len(coeffs) == SHAPE_COEFFS
     t = read_table(ref / "joints3d.csv", ["frame"], ("x", "y", "z", "score"))
     assert (t["flagged"] == 0).all() and (t["fit_loss"] > 0).all() and (t["fit_loss"] < 0.2).all()
     main(["evaluate", "--pred", str(ref), "--gt", str(recording / "gt.csv")])

@@ -1,7 +1,11 @@
-"""Interpretable dog shape parameters, breed presets and random dogs.
+"""Interpretable dog shape parameters, breed presets and random dogs; dog specs.
 
 Lengths are metres or ratios to the withers height; angles are degrees in the
 JSON (they are read by people) and converted to radians where used.
+
+A dog spec (`--shape`, `--dog`, `rgbddog dog export`) is a preset name, a params JSON or the
+shape.json `rgbddog predict` writes with a refinement ({"shape", "coefficients", "bone_lengths_m"}):
+with coefficients it is the shape model's dog (`dog_from_spec`), without them its "shape".
 """
 from __future__ import annotations
 
@@ -164,18 +168,99 @@ def random_params(seed: int, name: str | None = None) -> DogParams:
     return DogParams(name or f"random_{seed}", **values).validate()
 
 
-def load_params(spec: str) -> DogParams:
-    """A preset name or the path of a params JSON file -> checked parameters."""
+#: the keys of the shape.json `rgbddog predict` writes (pipeline.run)
+SHAPE_FILE_KEYS = ("shape", "coefficients", "bone_lengths_m")
+
+
+@dataclass(frozen=True)
+class EstimatedShape:
+    """A shape.json of an estimated dog: coefficients (k,) of the PCA shape model (standard deviations),
+    bone_lengths_m (42,) metres or None, the lengths of the dog predict built from them."""
+    coefficients: np.ndarray
+    bone_lengths_m: np.ndarray | None
+    source: str
+
+
+def _numbers(value, where: str, length: int | None = None) -> np.ndarray:
+    """A JSON list of finite numbers -> (n,) float64; a one-line ParamsError otherwise."""
+    ok = isinstance(value, list) and value and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    if not ok or (length is not None and len(value) != length):
+        n = f"{length} " if length is not None else ""
+        raise ParamsError(f"{where} must be a list of {n}finite numbers")
+    return np.array(value, dtype=np.float64)
+
+
+def _shape_file(d: dict, spec: str, nested: bool) -> "DogParams | EstimatedShape":
+    """The dict of a predict shape.json -> its dog spec (see the module doc)."""
+    unknown = sorted(set(d) - set(SHAPE_FILE_KEYS))
+    if unknown or nested:
+        why = f"unknown key(s) {unknown}" if unknown else "its 'shape' is another shape.json"
+        raise ParamsError(f"shape file '{spec}': {why}; it holds {', '.join(SHAPE_FILE_KEYS)} as predict writes them")
+    coeffs = d.get("coefficients")
+    if coeffs is not None:
+        lengths = d.get("bone_lengths_m")
+        return EstimatedShape(_numbers(coeffs, f"shape file '{spec}': coefficients"),
+                              None if lengths is None else _numbers(lengths, f"shape file '{spec}': bone_lengths_m", 42),
+                              spec)
+    shape = d.get("shape")
+    if not isinstance(shape, str) or shape == "estimate":
+        raise ParamsError(f"shape file '{spec}' has no coefficients and no preset or params file in 'shape'")
+    return _read_spec(shape, nested=True)
+
+
+def _read_spec(spec: str, nested: bool = False) -> "DogParams | EstimatedShape":
     path = Path(spec)
-    if spec.endswith(".json") or path.is_file():
-        if not path.is_file():
-            raise ParamsError(f"params file '{spec}' not found; give a preset name or an existing JSON file")
-        try:
-            d = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ParamsError(f"params file '{spec}' is not valid JSON ({e}); write it with 'rgbddog dog random'")
-        try:
-            return params_from_dict(d)
-        except TypeError as e:
-            raise ParamsError(f"params file '{spec}': {e}")
-    return preset(spec)
+    if not (spec.endswith(".json") or path.is_file()):
+        return preset(spec)
+    if not path.is_file():
+        raise ParamsError(f"params file '{spec}' not found; give a preset name or an existing JSON file")
+    try:
+        d = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ParamsError(f"params file '{spec}' is not valid JSON ({e}); write it with 'rgbddog dog random'")
+    if isinstance(d, dict) and any(k in d for k in SHAPE_FILE_KEYS):
+        return _shape_file(d, spec, nested)
+    try:
+        return params_from_dict(d)
+    except TypeError as e:
+        raise ParamsError(f"params file '{spec}': {e}")
+
+
+def read_dog_spec(spec: str) -> "DogParams | EstimatedShape":
+    """A preset name, a params JSON or a predict shape.json -> checked parameters, or the estimated shape
+    of a shape.json with coefficients (cheap: nothing is built; `dog_from_spec` builds the dog)."""
+    return _read_spec(str(spec))
+
+
+def load_params(spec: str) -> DogParams:
+    """A preset name, the path of a params JSON file or a shape.json of a given dog -> checked parameters.
+    A shape.json of an estimated dog has no parameters (a one-line ParamsError): use `dog_from_spec`."""
+    s = read_dog_spec(spec)
+    if isinstance(s, EstimatedShape):
+        raise ParamsError(f"'{spec}' is an estimated dog (shape-model coefficients), not dog parameters; "
+                          "it works where a dog is built from a spec (--shape)")
+    return s
+
+
+def dog_from_spec(spec: str, shape_model=None, name: str = "estimated_dog"):
+    """A dog spec (`read_dog_spec`) -> (its Dog, shape coefficients (k,) or None). A shape.json with
+    coefficients rebuilds predict's dog from the shape model (path, default the shipped one): the same
+    bone lengths as its bone_lengths_m, checked to 0.1 mm (else it was made with another model)."""
+    from .dog import make_dog
+    s = read_dog_spec(spec)
+    if isinstance(s, DogParams):
+        return make_dog(s), None
+    from ..shipped import shape_model_path
+    from .shape_model import ShapeModel
+    model = ShapeModel.load(shape_model or shape_model_path())
+    if len(s.coefficients) > len(model.stddevs):
+        raise ParamsError(f"shape file '{spec}' has {len(s.coefficients)} coefficients; the shape model has "
+                          f"{len(model.stddevs)}")
+    dog = model.dog(s.coefficients, name)
+    if s.bone_lengths_m is not None:
+        err = float(np.abs(dog.bone_lengths - s.bone_lengths_m).max())
+        if err > 1e-4:
+            raise ParamsError(f"shape file '{spec}' does not match the shape model (bones differ by "
+                              f"{1e3 * err:.1f} mm): it was estimated with another model")
+    return dog, s.coefficients

@@ -6,10 +6,13 @@ intrinsic Euler angles in degrees in the order the file gives, per joint.
 
 Our choices, stated because BVH leaves them open:
 - units are metres (`scale` converts files written in cm: scale=0.01);
-- position channels are *added* to a joint's OFFSET; we write the root with
-  OFFSET 0 so its channels are its absolute position, which tools that
-  instead replace the OFFSET read the same way;
+- position channels *replace* a joint's OFFSET: they are its full local
+  translation (OFFSET + our translation), as Blender's and most importers read
+  them; a joint without position channels sits at its OFFSET. The root has
+  OFFSET 0 and its channels are its absolute position;
 - the shoulders and ear bases carry position channels (their translations);
+- (files rgbddog wrote before issue 17 *added* the channels to the OFFSET;
+  read with this reader, their shoulders and ear bases sit an OFFSET too far);
 - every one of the 43 joints is a JOINT (end joints such as the nose get an
   ``End Site`` with a zero offset), so all 43 names are in the file.
 """
@@ -108,12 +111,15 @@ def parse_bvh(text: str, scale: float = 1.0) -> tuple[list[BvhJoint], np.ndarray
 
 
 def _local_transforms(joints: list[BvhJoint], values: np.ndarray, scale: float):
-    """Per joint: local rotation (F, 3, 3) and local translation (F, 3) from channels."""
+    """Per joint: local rotation (F, 3, 3) and local translation (F, 3) from channels: a joint's position
+    channels replace its OFFSET."""
     F = len(values)
     rots, trans = [], []
     col = 0
     for jt in joints:
         t = np.broadcast_to(jt.offset, (F, 3)).copy()
+        if any(ch[1:].lower() == "position" for ch in jt.channels):
+            t[:] = 0.0                    # channels give the full local translation
         order, angles = "", []
         for ch in jt.channels:
             axis, kind = ch[0].upper(), ch[1:].lower()
@@ -141,6 +147,7 @@ def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> Motion:
 
     Joints are matched by name; every one of the 43 must be present with the
     dataset's parent. Extra joints are not allowed (they would change FK).
+    Position channels are a joint's full local translation; our translation = that - OFFSET.
     """
     path = Path(path)
     try:
@@ -222,8 +229,8 @@ def bvh_text(motion: Motion, rotation_order: str = "ZXY") -> str:
         for j in order:
             if j == 0:
                 row.append(_fmt(motion.root_pos[f]))
-            elif j in TRANSLATING_JOINTS:
-                row.append(_fmt(motion.translations[f, j]))
+            elif j in TRANSLATING_JOINTS:      # the full local translation: OFFSET + ours
+                row.append(_fmt(motion.offsets[j] + motion.translations[f, j]))
             row.append(_fmt(euler[f, j], 7))
         lines.append(" ".join(row))
     return "\n".join(lines) + "\n"

@@ -1,8 +1,9 @@
 """The recording format, read and written: folders as `rgbddog render` writes them, or single depth PNGs.
 
 A folder holds `depth/NNNNNN.png` (16-bit, millimetres, 0 = no reading), optional
-`mask/NNNNNN.png` (dog = non-zero), `intrinsics.json` (width, height, fx, fy, cx, cy, and for
-rendered recordings the camera pose world -> camera) and, for rendered recordings, `gt.csv`
+`mask/NNNNNN.png` (dog = non-zero), `intrinsics.json` (width, height, fx, fy, cx, cy, optionally
+`fps`, the recording's frame rate, and for rendered recordings the camera pose world -> camera) and,
+for rendered recordings, `gt.csv`
 (`io.joints_csv`). The frame number of a file is the last group of digits in its name
 (`000123.png`, `00_00000123.png` as in the RGBD-Dog dataset). Depth is millimetres in files,
 metres in memory.
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -110,13 +112,33 @@ def list_frames(input_path: str | Path, intrinsics=None) -> tuple[Intrinsics, li
 class Recording:
     """Depth frames read once. frames (F,) frame numbers; depth_mm (F, H, W) uint16 millimetres
     (0 = no reading); masks (F, H, W) bool, meaningful where has_mask (F,) is set; skipped:
-    ((frame, reason), ...) for files that could not be read."""
+    ((frame, reason), ...) for files that could not be read; fps: frames per second from the folder's
+    intrinsics.json (`recording_fps`), None when it has none (or for a single PNG)."""
     cam: Intrinsics
     frames: np.ndarray
     depth_mm: np.ndarray
     masks: np.ndarray
     has_mask: np.ndarray
     skipped: tuple
+    fps: float | None = None
+
+
+def recording_fps(input_path: str | Path) -> float | None:
+    """The frame rate (frames per second) of a recording folder: `fps` in its intrinsics.json; None for a
+    single PNG, a folder without the file or a file without the key. A bad value is a one-line InputError."""
+    path = Path(input_path) / "intrinsics.json"
+    if not path.is_file():
+        return None
+    try:
+        d = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None                       # list_frames / load_camera report the bad file
+    fps = d.get("fps") if isinstance(d, dict) else None
+    if fps is None:
+        return None
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (math.isfinite(fps) and fps > 0):
+        raise InputError(f"'{path}': fps must be a number > 0 (frames per second), got {fps!r}")
+    return float(fps)
 
 
 def read_recording(input_path: str | Path, intrinsics=None, progress=None) -> Recording:
@@ -124,6 +146,7 @@ def read_recording(input_path: str | Path, intrinsics=None, progress=None) -> Re
     be read (not a 16-bit PNG, a mask of another size, a size the intrinsics do not have) is skipped
     with its reason; the sequence goes on."""
     cam, files = list_frames(input_path, intrinsics)
+    fps = recording_fps(input_path)
     frames, depths, masks, has_mask, skipped = [], [], [], [], []
     for n, f in enumerate(files):
         try:
@@ -142,7 +165,7 @@ def read_recording(input_path: str | Path, intrinsics=None, progress=None) -> Re
             progress(n + 1, len(files))
     shape = (0, cam.height, cam.width)
     return Recording(cam, np.array(frames, dtype=int), np.stack(depths) if depths else np.zeros(shape, np.uint16),
-                     np.stack(masks) if masks else np.zeros(shape, bool), np.array(has_mask, dtype=bool), tuple(skipped))
+                     np.stack(masks) if masks else np.zeros(shape, bool), np.array(has_mask, dtype=bool), tuple(skipped), fps)
 
 
 # ---------------------------------------------------------------- writing
@@ -171,9 +194,13 @@ def write_frame(out_dir: Path, frame: int, depth_m: np.ndarray, mask: np.ndarray
     atomic_write(Path(out_dir) / "mask" / name, lambda fh: fh.write(mask_png(mask)))
 
 
-def write_intrinsics(out_dir: Path, cam: Intrinsics, R: np.ndarray | None = None, t: np.ndarray | None = None) -> None:
-    """DIR/intrinsics.json: the intrinsics, and the camera pose (world -> camera) when known."""
+def write_intrinsics(out_dir: Path, cam: Intrinsics, R: np.ndarray | None = None, t: np.ndarray | None = None,
+                     fps: float | None = None) -> None:
+    """DIR/intrinsics.json: the intrinsics, the frame rate `fps` (frames per second) and the camera pose
+    (R (3, 3), t (3,) metres, world -> camera), each when known."""
     d = asdict(cam)
+    if fps is not None:
+        d["fps"] = float(fps)
     if R is not None:
         d |= {"R_world_to_cam": np.asarray(R).tolist(), "t_world_to_cam": np.asarray(t).tolist()}
     atomic_write_text(Path(out_dir) / "intrinsics.json", json.dumps(d, indent=2) + "\n")

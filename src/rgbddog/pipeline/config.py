@@ -10,6 +10,10 @@ from ..net.config import DECODER_NAMES, DEFAULT_DECODER, DEFAULT_SCALES
 from ..refine.config import DEFAULT_REFINE, REFINE_MODES, FitConfig
 
 
+#: frames per second of the exports when neither --fps nor the recording gives one
+DEFAULT_FPS = 30.0
+
+
 def _opt(default, help: str, **more):
     return field(default=default, metadata={"help": help, **more})
 
@@ -33,7 +37,8 @@ class PredictConfig:
                             "frames together, batched).")
     temporal: float = _opt(FitConfig.temporal, "Weight of the temporal smoothness term between consecutive "
                            "frames (0 for unrelated frames).")
-    fps: float = _opt(30.0, "Frame rate written to skeleton.bvh, animation.glb and the video.")
+    fps: float | None = _opt(None, "Frame rate written to skeleton.bvh, animation.glb and the video; default: "
+                             "the recording's (fps in its intrinsics.json), else 30.", type=float)
     batch: int = _opt(16, "Frames per network batch.")
     device: str = _opt("cpu", "Where the network runs: cpu, cuda, cuda:1, ...")
 
@@ -45,7 +50,8 @@ class PredictConfig:
             raise InputError(f"unknown refinement '{self.refine}'; choose from {', '.join(REFINE_MODES)}")
         if not self.scales or not all(isinstance(v, (int, float)) and 0.5 <= v <= 2.0 for v in self.scales):
             raise InputError(f"scales {self.scales} must be zooms between 0.5 and 2 (e.g. 0.9,1.0,1.1, or 1 for none)")
-        if not (math.isfinite(self.fps) and self.fps > 0) or not self.temporal >= 0:
+        fps_ok = self.fps is None or (isinstance(self.fps, (int, float)) and math.isfinite(self.fps) and self.fps > 0)
+        if not fps_ok or not self.temporal >= 0:
             raise InputError("--fps must be > 0 and --temporal >= 0")
         if self.batch < 1:
             raise InputError("batch must be 1 or more")
@@ -55,6 +61,14 @@ class PredictConfig:
         """The refinement's FitConfig with this run's warm start and temporal weight."""
         from dataclasses import replace
         return replace(FitConfig(), warm_start=self.warm_start, temporal=self.temporal).validate()
+
+
+def resolve_fps(fps: float | None, recording_fps: float | None) -> float:
+    """The frame rate a prediction's files use (frames per second): an explicit fps, else the recording's,
+    else DEFAULT_FPS."""
+    if fps is not None:
+        return float(fps)
+    return float(recording_fps) if recording_fps is not None else DEFAULT_FPS
 
 
 def parse_scales(text: str) -> tuple[float, ...]:

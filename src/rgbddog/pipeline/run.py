@@ -13,7 +13,7 @@ flagged.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,7 @@ from ..io.recording import read_recording
 from ..refine.fit import FitResult
 from ..segment import dog_mask
 from ..shipped import network_path, prior_path, shape_model_path
-from .config import PredictConfig
+from .config import PredictConfig, resolve_fps
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,8 @@ class Prediction:
     network_joints3d / network_joints2d the network alone; mask_area (F,) dog pixels; skipped
     ((frame, reason), ...) frames not used at all. With a refinement: dog (the fitted shape, a
     body.Dog), shape_coefficients (PCA, None for a given dog) and fit (per-frame pose: local rotations
-    quats (F, 43, 4) with the root's body -> camera, translations (F, 43, 3), loss (F,))."""
+    quats (F, 43, 4) with the root's body -> camera, translations (F, 43, 3), loss (F,)). config.fps is
+    the resolved frame rate (never None): what skeleton.bvh, animation.glb and the video use."""
     frames: np.ndarray
     joints3d: np.ndarray
     joints2d: np.ndarray
@@ -127,7 +128,8 @@ def depth_metres(depth: np.ndarray) -> np.ndarray:
 
 def read_inputs(depth, intrinsics=None, masks=None):
     """What `predict` takes -> (camera, frame numbers (F,), depth (F, H, W) as given, masks: a list of
-    F given (H, W) masks or None each, skipped ((frame, reason), ...) of unreadable files)."""
+    F given (H, W) masks or None each, skipped ((frame, reason), ...) of unreadable files, the
+    recording's frames per second or None (arrays, a single PNG, a folder without one))."""
     if isinstance(depth, (str, Path)):
         rec = read_recording(depth, intrinsics)
         given = [m if h else None for m, h in zip(rec.masks, rec.has_mask)]
@@ -136,7 +138,7 @@ def read_inputs(depth, intrinsics=None, masks=None):
             if m.shape != rec.depth_mm.shape:
                 raise InputError(f"masks are {m.shape} but the recording's depth is {rec.depth_mm.shape}")
             given = list(m)
-        return rec.cam, rec.frames, rec.depth_mm, given, list(rec.skipped)
+        return rec.cam, rec.frames, rec.depth_mm, given, list(rec.skipped), rec.fps
     d = np.asarray(depth)
     d = d[None] if d.ndim == 2 else d
     if d.ndim != 3 or not (np.issubdtype(d.dtype, np.integer) or np.issubdtype(d.dtype, np.floating)):
@@ -154,7 +156,7 @@ def read_inputs(depth, intrinsics=None, masks=None):
         if m.shape != d.shape:
             raise InputError(f"masks are {m.shape} but the depth is {d.shape}: one (H, W) mask per frame")
         given = list(m)
-    return cam, np.arange(len(d)), d, given, []
+    return cam, np.arange(len(d)), d, given, [], None
 
 
 # ---------------------------------------------------------------- the pipeline
@@ -188,20 +190,22 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
     present, else `segment.dog_mask` finds the dog). model, prior, shape_model: paths (default: the
     shipped ones, `rgbddog.shipped`) or, for model and prior, loaded objects. progress(stage, done,
     total): called as frames go through each stage. options: `PredictConfig` fields (decoder, flip,
-    scales, side_check, refine, shape, warm_start, temporal, fps, batch, device)."""
+    scales, side_check, refine, shape, warm_start, temporal, fps, batch, device); fps None (the default)
+    is the recording's frame rate (fps in its intrinsics.json), else 30."""
     from ..net.infer import predict_frames
     from ..net.model import load_model
     cfg = PredictConfig(**options).validate()
-    cam, frames, depth, given, skipped = read_inputs(depth, intrinsics, masks)
+    cam, frames, depth, given, skipped, rec_fps = read_inputs(depth, intrinsics, masks)
+    cfg = replace(cfg, fps=resolve_fps(cfg.fps, rec_fps))      # explicit fps, else the recording's, else 30
     n_input = len(frames) + len(skipped)
     # everything that can fail on a bad file fails here, before the long work
     net = model if model is not None and not isinstance(model, (str, Path)) else load_model(model or network_path())
     if cfg.refine != "none":
-        from ..body.params import load_params
+        from ..body.params import read_dog_spec
         from ..prior.pose_prior import load_prior
         prior = prior if prior is not None and not isinstance(prior, (str, Path)) else load_prior(prior or prior_path())
         if cfg.shape != "estimate":
-            load_params(cfg.shape)
+            read_dog_spec(cfg.shape)
     stage = (lambda name: (lambda done, total: progress(name, done, total))) if progress else (lambda name: None)
 
     keep, dog_masks, no_dog = find_dogs(cam, frames, depth, given, stage("finding the dog"))

@@ -1,5 +1,5 @@
 """Refinement of a predicted sequence, as `rgbddog predict --refine` runs it: choose the dog (estimated
-from the predicted bones, a preset, or a params JSON), fit the pose prior, optionally align the mesh to
+from the predicted bones, a preset, a params JSON or an earlier shape.json), fit the pose prior, optionally align the mesh to
 the depth, and export the kinematic skeleton (BVH), the animated skinned dog (glTF) and the posed meshes
 (OBJ per frame).
 
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..body.dog import Dog, make_dog
-from ..body.params import load_params
+from ..body.dog import Dog
+from ..body.params import dog_from_spec
 from ..body.rotations import matrix_to_quat, quat_multiply
 from ..body.shape_model import ShapeModel
 from ..errors import InputError
@@ -29,12 +29,12 @@ CAM_TO_BVH = np.diag([1.0, -1.0, -1.0])          # 180 degrees about x
 
 
 def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path) -> tuple[Dog, np.ndarray | None]:
-    """'estimate' (bones of the predicted joints -> shape model), a preset name or a params JSON
-    -> (dog, shape coefficients or None)."""
+    """'estimate' (bones of the predicted joints -> shape model), a preset name, a params JSON or a
+    predict shape.json (`body.params.dog_from_spec`) -> (dog, shape coefficients or None)."""
     if shape == "estimate":
         model = ShapeModel.load(shape_model_path)
         return estimate_dog(model, joints_cam, ~bad_frames(joints_cam))
-    return make_dog(load_params(shape)), None
+    return dog_from_spec(shape, shape_model_path)
 
 
 def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: FitConfig = FitConfig(),

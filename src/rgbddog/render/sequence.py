@@ -2,7 +2,8 @@
 
 DIR/depth/NNNNNN.png  uint16 millimetres, 0 = no reading (NNNNNN = BVH frame index)
 DIR/mask/NNNNNN.png   uint8, 255 = dog
-DIR/intrinsics.json   width, height, fx, fy, cx, cy and the camera pose (world -> camera)
+DIR/intrinsics.json   width, height, fx, fy, cx, cy, fps (the frames written per second of the motion)
+                      and the camera pose (world -> camera)
 DIR/gt.csv            frame, in_view, then per joint x, y, z (camera frame, metres) and u, v (pixels)
 """
 from __future__ import annotations
@@ -41,6 +42,14 @@ def parse_frames(spec: str | None, num_frames: int) -> range:
     return range(start, stop, step)
 
 
+def recording_rate(frame_time: float, step: int) -> float | None:
+    """Frames per second of a recording of every `step`-th motion frame (frame_time seconds apart);
+    None for a motion without a usable frame time (<= 0 or not finite)."""
+    if not (np.isfinite(frame_time) and frame_time > 0):
+        return None
+    return 1.0 / (frame_time * step)
+
+
 def parse_cam_pose(text: str) -> tuple[float, float, float]:
     """'AZ,EL,DIST' -> (azimuth deg, elevation deg, distance m)."""
     try:
@@ -59,9 +68,11 @@ def motion_camera(motion: Motion, azimuth_deg: float, elevation_deg: float, dist
 
 
 def render_sequence(dog: Dog, motion: Motion, cam: Intrinsics, R: np.ndarray, t: np.ndarray, frames: range,
-                    out_dir: Path, props=(), progress=None, noise: str = "none", seed: int = 0) -> int:
+                    out_dir: Path, props=(), progress=None, noise: str = "none", seed: int = 0,
+                    fps: float | None = None) -> int:
     """Render every frame (`render.frames.render_views`) and write the recording; returns how many had
-    every joint in view. noise: as render_views, kinect_v2 seeded per frame by (seed, frame)."""
+    every joint in view. noise: as render_views, kinect_v2 seeded per frame by (seed, frame); fps: the
+    recording's frames per second for intrinsics.json (None: not written)."""
     out_dir = Path(out_dir)
     idx = np.asarray(list(frames))
     jc = motion.joints()[idx] @ R.T + t                  # checked before any file is written
@@ -78,7 +89,7 @@ def render_sequence(dog: Dog, motion: Motion, cam: Intrinsics, R: np.ndarray, t:
         uv.append(v.uv)
         if progress is not None:
             progress(k + 1, len(idx))
-    write_intrinsics(out_dir, cam, R, t)
+    write_intrinsics(out_dir, cam, R, t, fps)
     write_gt(out_dir / "gt.csv", idx, in_view, joints, uv)
     return int(sum(in_view))
 
@@ -87,7 +98,8 @@ def render_motion_file(dog_spec: str, motion_path, out_dir: Path, camera=None, c
                        frames: str | None = None, noise: str = "none", seed: int = 0, progress=None) -> tuple[int, int]:
     """`rgbddog render`: a BVH (frame 0 neutral) on the dog `dog_spec` (a preset or params JSON, shaping
     the flesh on the file's own skeleton), seen from `cam_pose` 'AZ,EL,DIST' round its mean root position
-    -> the recording in out_dir. Returns (frames written, frames with every joint in view)."""
+    -> the recording in out_dir, its fps the BVH's frame rate over the frame step. Returns (frames written,
+    frames with every joint in view)."""
     from ..body.params import load_params
     from ..camera import load_camera
     from ..io.bvh import read_bvh
@@ -99,5 +111,7 @@ def render_motion_file(dog_spec: str, motion_path, out_dir: Path, camera=None, c
     idx = parse_frames(frames, motion.num_frames)
     dog, motion = dog_for_motion(motion, params)
     R, t = motion_camera(motion, az, el, dist)
-    n_in = render_sequence(dog, motion, cam, R, t, idx, Path(out_dir), progress=progress, noise=noise, seed=seed)
+    fps = recording_rate(motion.frame_time, idx.step)
+    n_in = render_sequence(dog, motion, cam, R, t, idx, Path(out_dir), progress=progress, noise=noise, seed=seed,
+                           fps=fps)
     return len(idx), n_in
