@@ -72,3 +72,30 @@ def test_glb_skins_like_our_lbs(tmp_path):
     import trimesh                         # an independent reader opens it
     scene = trimesh.load(path)
     assert sum(len(g.vertices) for g in scene.geometry.values()) == len(dog.vertices_common)
+
+
+def test_glb_meets_the_validators_skinning_rules(tmp_path):
+    """What the Khronos validator checks (scripts/check_gltf.sh runs it): a joint slot with zero weight
+    names joint 0 (ACCESSOR_JOINTS_USED_ZERO_WEIGHT), the skinned mesh node is a scene root and
+    nobody's child (NODE_SKINNED_MESH_NON_ROOT), weights sum to 1."""
+    dog = make_dog(preset("beagle"))
+    T = 2
+    quats = dog.neutral_quats[None].repeat(T, 0)
+    path = write_glb(tmp_path / "dog.glb", dog.vertices_common, dog.faces, dog.weights, dog.offsets, quats,
+                     np.zeros((T, 3)), None, 1 / 30)
+    doc, accessor = read_glb(path)
+    prim = doc["meshes"][0]["primitives"][0]
+    joints = accessor(prim["attributes"]["JOINTS_0"]).astype(int)
+    weights = accessor(prim["attributes"]["WEIGHTS_0"])
+    assert (weights == 0).any()                       # the dog has vertices with < 4 joints: the case is tested
+    assert not (joints[weights == 0] != 0).any()
+    assert np.abs(weights.sum(1) - 1).max() < 1e-6
+    for w_row, j_row in zip(weights, joints):          # no joint twice among a vertex's non-zero weights
+        used = j_row[w_row > 0]
+        assert len(set(used.tolist())) == len(used)
+    skinned = [i for i, n in enumerate(doc["nodes"]) if "skin" in n]
+    assert skinned == [1]
+    roots = doc["scenes"][doc.get("scene", 0)]["nodes"]
+    children = {c for n in doc["nodes"] for c in n.get("children", [])}
+    assert set(skinned) <= set(roots) and not set(skinned) & children
+    assert 2 in doc["nodes"][0]["children"] and 2 not in roots   # the skeleton's root stays under the turn

@@ -6,8 +6,13 @@ to 4 weights per vertex, as `body.kinematics.linear_blend_skinning`) and one ani
 the local rotation and translation of every frame, linear interpolation at `frame_time` seconds.
 
 Axes: the poses are given in the camera frame (OpenCV: x right, y down, z forward; metres). glTF
-is y-up, so everything hangs under one node turned 180 degrees about x (y up, z towards the
-camera): a viewer shows the dog upright as the camera saw it, the same turn as our BVH export.
+is y-up, so the skeleton hangs under one node turned 180 degrees about x (y up, z towards the
+camera): a viewer shows the dog upright as the camera saw it, the same turn as our BVH export. The
+skinned mesh's node is a second scene root (glTF ignores a skinned mesh node's own transforms; the
+turn reaches the mesh through the joints).
+
+The file passes the Khronos glTF validator with no errors or warnings (scripts/check_gltf.sh): joint
+slots with zero weight name joint 0, and the skinned mesh node is not a child of another node.
 """
 from __future__ import annotations
 
@@ -64,7 +69,8 @@ def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray,
     # skin weights: the 4 largest per vertex
     top = np.argsort(-weights, axis=1)[:, :4]
     w4 = np.take_along_axis(weights, top, 1)
-    w4 = w4 / np.maximum(w4.sum(1, keepdims=True), 1e-12)
+    w4 = (w4 / np.maximum(w4.sum(1, keepdims=True), 1e-12)).astype("<f4")
+    top = np.where(w4 > 0, top, 0)            # glTF: a joint with zero weight must be joint 0
     mesh = {"primitives": [{"attributes": {
         "POSITION": buf.add(vertices_rest, "VEC3", _FLOAT, 34962, min_max=True),
         "JOINTS_0": buf.add(top, "VEC4", _USHORT, 34962),
@@ -74,9 +80,11 @@ def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray,
     ibm = np.tile(np.eye(4), (J, 1, 1))
     ibm[:, :3, 3] = -rest
     ibm_acc = buf.add(ibm.transpose(0, 2, 1).reshape(J, 16), "MAT4", _FLOAT)       # glTF: column-major
-    # nodes: 0 = the turn to y-up, 1 = the mesh, 2.. = joints
+    # nodes: 0 = the turn to y-up (parent of the skeleton), 1 = the mesh, 2.. = joints. The skinned
+    # mesh node is a scene root of its own (glTF: a skinned mesh ignores its node's transforms, so
+    # the validator wants it unparented); the turn reaches the mesh through the joints.
     joint_node = lambda j: 2 + j
-    nodes = [{"name": "camera_to_y_up", "rotation": _TURN_XYZW, "children": [1, joint_node(0)]},
+    nodes = [{"name": "camera_to_y_up", "rotation": _TURN_XYZW, "children": [joint_node(0)]},
              {"name": "dog", "mesh": 0, "skin": 0}]
     for j in range(J):
         node = {"name": JOINT_NAMES[j], "translation": [float(v) for v in offsets[j]]}   # offsets[0] = rest root
@@ -97,7 +105,7 @@ def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray,
         for path, values, kind in (("rotation", q_xyzw[:, j], "VEC4"), ("translation", local_t[:, j], "VEC3")):
             samplers.append({"input": times, "output": buf.add(values, kind, _FLOAT), "interpolation": "LINEAR"})
             channels.append({"sampler": len(samplers) - 1, "target": {"node": joint_node(j), "path": path}})
-    doc = {"asset": {"version": "2.0", "generator": "rgbddog"}, "scene": 0, "scenes": [{"nodes": [0]}],
+    doc = {"asset": {"version": "2.0", "generator": "rgbddog"}, "scene": 0, "scenes": [{"nodes": [0, 1]}],
            "nodes": nodes, "meshes": [mesh],
            "skins": [{"joints": [joint_node(j) for j in range(J)], "inverseBindMatrices": ibm_acc,
                       "skeleton": joint_node(0)}],
