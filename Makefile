@@ -26,7 +26,7 @@ demo: $(STAMP)
 	$(BIN)/rgbddog predict out/demo/recording --out out/demo/prediction --video overlay.gif
 	$(BIN)/rgbddog evaluate --pred out/demo/prediction --gt out/demo/recording/gt.csv --name corgi
 	$(BIN)/rgbddog dog gallery --out out/gallery.png
-	@echo "demo: in out/demo/prediction/: joints3d.csv (refined; camera frame, metres), joints3d_network.csv, skeleton.bvh, animation.glb, meshes/*.obj, overlays/, overlay.gif, metrics.json; breed gallery in out/gallery.png"
+	@echo "demo: in out/demo/prediction/: joints3d.csv (refined; camera frame, metres), joints3d_network.csv, skeleton.bvh, animation.glb, meshes/*.obj, overlays/, contact_sheet.png, overlay.gif, metrics.json; breed gallery in out/gallery.png"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -81,7 +81,8 @@ class Prediction:
         if self.skipped:
             atomic_write_text(out / "skipped.csv", "frame,reason\n" + "".join(
                 f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in self.skipped))
-        return (["joints3d.csv", "joints2d.csv"] + (["overlays/"] if overlays else []) + ([video] if video else [])
+        return (["joints3d.csv", "joints2d.csv"] + (["overlays/", "contact_sheet.png"] if overlays else [])
+                + ([video] if video else [])
                 + refined + (["skipped.csv"] if self.skipped else []))
 
 
@@ -101,19 +102,27 @@ def _save_refinement(pred: Prediction, out: Path, meshes: bool) -> list[str]:
 
 
 def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | None) -> None:
-    from ..viz.overlay import overlay_image, write_video
+    from ..viz.overlay import contact_sheet, overlay_panel, sheet_frames, write_video
+    on_sheet, sheet = set(sheet_frames(len(pred.frames))), []
 
-    def images():                  # each overlay drawn once, for the PNGs and the video
+    def images():                  # each overlay drawn once, for the PNGs, the contact sheet and the video
         for k, fr in enumerate(pred.frames):
-            img = overlay_image(depth_metres(pred.depth[k]), pred.joints2d[k])
+            text = f"flagged: {pred.flag_reasons[k]}".rstrip(": ") if pred.flagged[k] else None
+            img = overlay_panel(depth_metres(pred.depth[k]), pred.joints2d[k], scores=pred.scores[k],
+                                frame=int(fr), text=text)
             if overlays:
                 atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: img.save(fh, format="PNG"))
+                if k in on_sheet:
+                    sheet.append((img, f"frame {int(fr)}"))
             yield img
     if video:
         write_video(out / video, images(), pred.config.fps)
     else:
         for _ in images():
             pass
+    if sheet:                      # beside overlays/, so that overlays/*.png stays one file per frame
+        img = contact_sheet([i for i, _ in sheet], columns=4, labels=[t for _, t in sheet])
+        atomic_write(out / "contact_sheet.png", lambda fh: img.save(fh, format="PNG"))
 
 
 # ---------------------------------------------------------------- inputs
