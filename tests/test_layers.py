@@ -20,6 +20,7 @@ LAYERS = (
     ("net",),
     ("prior",),
     ("refine",),
+    ("gait",),
     ("viz",),
     ("pipeline",),
     ("cli", "__main__"),

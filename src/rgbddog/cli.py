@@ -392,6 +392,22 @@ def export_cmd(pred_dir, fmt, out, units):
     click.echo(f"wrote {export_tracks(pred_dir, fmt, out, units)}")
 
 
+@cli.command("gait")
+@click.argument("pred_dir", metavar="PRED", type=click.Path(file_okay=False))
+@click.option("--out", "out_dir", **_OUT_DIR, help="Folder to write gait.json, footfalls.csv/png, angles.csv/png.")
+@click.option("--fps", type=float, default=None, help="Frame rate when PRED has no skeleton.bvh (default 30).")
+def gait_cmd(pred_dir, out_dir, fps):
+    """Footfalls, stride length, cadence, duty factor, speed, the gait's name and leg joint angles from a
+    folder written by predict (joints3d.csv; the floor is fitted from the paws). See docs/gait.md."""
+    from .gait import gait_report
+    if fps is not None and not fps > 0:
+        raise InputError(f"--fps {fps} must be > 0")
+    g, written = gait_report(pred_dir, out_dir, fps=fps)
+    click.echo(f"{g.name}: stride {g.stride_length:.3f} m, {g.cadence:.1f} strides/min, duty factor "
+               f"{g.duty_factor:.2f}, {g.speed_mps:.2f} m/s")
+    click.echo(f"wrote {out_dir}/{', '.join(written)}")
+
+
 # ------------------------------------------------------------------ prior
 
 @cli.group()
