@@ -15,6 +15,7 @@ from pathlib import Path
 import click
 
 from .errors import InputError
+from .io.tracks import FORMATS as TRACK_FORMATS, UNITS as TRACK_UNITS
 from .pipeline.config import PredictConfig, parse_scales
 from .render import NOISE_MODELS
 
@@ -380,10 +381,10 @@ def evaluate_cmd(pred_dir, gt_path, name, method):
 
 @cli.command("export")
 @click.argument("pred_dir", metavar="PRED", type=click.Path(file_okay=False))
-@click.option("--format", "fmt", type=click.Choice(["anipose", "dlc"]), required=True,
+@click.option("--format", "fmt", type=click.Choice(TRACK_FORMATS), required=True,
               help="anipose: 3D CSV (as 'anipose triangulate' writes); dlc: DeepLabCut 2D .csv or .h5.")
 @click.option("--out", **_OUT_FILE, help="File to write: .csv (anipose, dlc) or .h5 (dlc, needs rgbddog[export]).")
-@click.option("--units", type=click.Choice(["mm", "m"]), default="mm", show_default=True,
+@click.option("--units", type=click.Choice(list(TRACK_UNITS)), default="mm", show_default=True,
               help="anipose: unit of x, y, z and error.")
 def export_cmd(pred_dir, fmt, out, units):
     """A folder written by predict -> another tool's track file: Anipose 3D (camera frame, joints3d.csv) or

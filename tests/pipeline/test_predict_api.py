@@ -55,10 +55,41 @@ def test_explicit_fps_overrides_the_recordings(recording, tmp_path):
     assert abs(read_bvh(tmp_path / "skeleton.bvh").frame_time - 0.08) < 1e-9
     with Image.open(tmp_path / "v.gif") as gif:
         assert gif.info["duration"] == 80
-    arrays = rgbddog.predict(read_recording(recording).depth_mm, "kinect_v2", refine="none", flip=False, scales=(1.0,))
+    _check_frames(pred, tmp_path)
+    rec = read_recording(recording)
+    arrays = rgbddog.predict(rec.depth_mm, "kinect_v2", refine="none", flip=False, scales=(1.0,))
     assert arrays.config.fps == 30.0                      # no recording rate: the default
+    assert arrays.world == "floor" and arrays.cam_to_world.shape == (4, 4)
+    no_floor = rgbddog.predict(rec.depth_mm * rec.masks, "kinect_v2", rec.masks, refine="none", flip=False,
+                               scales=(1.0,))            # only the dog's pixels: no floor to fit
+    assert no_floor.world.startswith("camera (no floor") and no_floor.cam_to_world is None
     with pytest.raises(InputError, match="--fps"):
         rgbddog.predict(recording, fps=0)
+
+
+def _check_frames(pred, tmp_path):
+    """frame="floor" (the default): the BVH and glTF in the floor frame, frame.json says so; the camera frame
+    (--frame camera, or no floor found): the camera frame turned 180 degrees about x, as before."""
+    import json
+    from dataclasses import replace
+    from rgbddog.io.bvh import read_bvh
+    assert pred.config.frame == "floor" and pred.world == "floor"
+    frame = json.loads((tmp_path / "frame.json").read_text())
+    T = np.array(frame["cam_to_world"])
+    assert frame["frame"] == "floor" and np.allclose(T, pred.cam_to_world)
+    ok = ~pred.flagged
+    world = read_bvh(tmp_path / "skeleton.bvh").joints()[ok]
+    assert np.abs(world - (pred.fit.joints_cam[ok] @ T[:3, :3].T + T[:3, 3])).max() < 1e-4
+    data = (tmp_path / "animation.glb").read_bytes()
+    doc = json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])
+    assert doc["nodes"][0]["name"] == "camera_to_world" and np.allclose(doc["nodes"][0]["translation"], T[:3, 3])
+    cam = replace(pred, world="camera", cam_to_world=None, floor=None)
+    cam.save(tmp_path / "cam", meshes=False, overlays=False)
+    world = read_bvh(tmp_path / "cam" / "skeleton.bvh").joints()[ok]
+    assert np.abs(world - pred.fit.joints_cam[ok] * [1, -1, -1]).max() < 1e-4
+    assert json.loads((tmp_path / "cam" / "frame.json").read_text())["frame"] == "camera"
+    with pytest.raises(InputError, match="frame"):
+        rgbddog.predict("no-such-recording", frame="world")
 
 
 def test_import_does_not_load_torch():

@@ -17,6 +17,23 @@ def _pa_mpjpe(pred_dir, gt_path):
     return metrics_3d(j, jg[np.searchsorted(fg, f)])["PA-MPJPE"]["All"]
 
 
+def _check_floor_frame(out, joints, recording):
+    """The default frame: y up, the floor (fitted from the depth) at y = 0, the dog above the origin."""
+    from rgbddog.body.skeleton import JOINT_INDEX as J
+    frame = json.loads((out / "frame.json").read_text())
+    assert frame["frame"] == "floor"
+    R = np.array(json.loads((recording / "intrinsics.json").read_text())["R_world_to_cam"])
+    cos = np.clip(np.array(frame["floor_plane_camera"]["normal"]) @ (R @ [0, 1.0, 0]), -1, 1)
+    paws = {p: joints[:, J[p], 1].min() for p in ("lToe", "rToe", "lFinger", "rFinger")}
+    assert np.degrees(np.arccos(cos)) < 1.0
+    # the truth's own toes are 0-2 cm above the rendered floor and its front finger joints 4-6 cm below it
+    assert all(abs(paws[p]) < 0.03 for p in ("lToe", "rToe")) and all(-0.07 < paws[p] < 0.02 for p in ("lFinger", "rFinger"))
+    assert (joints[:, J["head"], 1] > joints[:, J["lToe"], 1] + 0.1).all()            # y up
+    assert np.abs(joints[:, 0, [0, 2]].mean(0)).max() < 1e-6                         # above the origin
+    return (f"floor normal error {np.degrees(np.arccos(cos)):.4f} deg; paw min heights (m) "
+            + ", ".join(f"{p} {h:.3f}" for p, h in paws.items()))
+
+
 def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
     assert prior_path().stat().st_size < 5e6 and shape_model_path().stat().st_size < 8e6
     net, ref = tmp_path / "net", tmp_path / "ref"
@@ -26,6 +43,7 @@ def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
     assert "skeleton.bvh" in out and "meshes/ (8 OBJ)" in out
     m = read_bvh(ref / "skeleton.bvh")
     assert m.quats.shape == (8, 43, 4) and np.isfinite(m.root_pos).all()
+    floor = _check_floor_frame(ref, m.joints(), recording)
     assert abs(m.frame_time - 0.5) < 1e-9            # the recording's 2 fps (10 fps sample, every 5th frame)
     assert len(list((ref / "meshes").glob("*.obj"))) == 8
     data = (ref / "animation.glb").read_bytes()
@@ -47,7 +65,7 @@ def test_refine_outputs_and_accuracy(recording, tmp_path, capsys):
     assert "network" in table and "refined" in table
     assert set(json.loads((ref / "metrics.json").read_text())) >= {"metrics", "network"}
     e_net, e_ref = _pa_mpjpe(net, recording / "gt.csv"), _pa_mpjpe(ref, recording / "gt.csv")
-    print(f"corgi sample PA-MPJPE: network {e_net:.3f}, prior+mesh {e_ref:.3f}")
+    print(f"corgi sample PA-MPJPE: network {e_net:.3f}, prior+mesh {e_ref:.3f}; {floor}")
     assert e_ref < e_net + 0.02
 
 

@@ -9,7 +9,8 @@ Axes: the poses are given in the camera frame (OpenCV: x right, y down, z forwar
 is y-up, so the skeleton hangs under one node turned 180 degrees about x (y up, z towards the
 camera): a viewer shows the dog upright as the camera saw it, the same turn as our BVH export. The
 skinned mesh's node is a second scene root (glTF ignores a skinned mesh node's own transforms; the
-turn reaches the mesh through the joints).
+turn reaches the mesh through the joints). Given `to_world` (a (4, 4) rigid map camera -> world, e.g.
+the floor frame), that node holds it instead (named "camera_to_world").
 
 The file passes the Khronos glTF validator with no errors or warnings (scripts/check_gltf.sh): joint
 slots with zero weight name joint 0, and the skinned mesh node is not a child of another node.
@@ -57,13 +58,25 @@ class _Buffer:
         return len(self.accessors) - 1
 
 
+def _world_node(to_world: np.ndarray | None) -> dict:
+    """The skeleton's parent node: the 180-degree turn, or a (4, 4) rigid camera -> world map."""
+    if to_world is None:
+        return {"name": "camera_to_y_up", "rotation": _TURN_XYZW}
+    from ..body.rotations import matrix_to_quat
+    w, x, y, z = matrix_to_quat(np.asarray(to_world)[:3, :3])
+    return {"name": "camera_to_world", "rotation": [float(x), float(y), float(z), float(w)],
+            "translation": [float(v) for v in np.asarray(to_world)[:3, 3]]}
+
+
 def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray, offsets: np.ndarray,
-              quats: np.ndarray, root_pos: np.ndarray, translations: np.ndarray | None, frame_time: float) -> bytes:
+              quats: np.ndarray, root_pos: np.ndarray, translations: np.ndarray | None, frame_time: float,
+              to_world: np.ndarray | None = None) -> bytes:
     """The .glb file's bytes.
 
     vertices_rest (V, 3) the LBS rest mesh, faces (F, 3), weights (V, 43) rows summing to 1 (the 4
     largest are kept and renormalised), offsets (43, 3) the FK rest offsets, quats (T, 43, 4) local
-    rotations (w, x, y, z), root_pos (T, 3), translations (T, 43, 3) or None; all in the camera frame."""
+    rotations (w, x, y, z), root_pos (T, 3), translations (T, 43, 3) or None; all in the camera frame.
+    to_world: (4, 4) rigid camera -> world for the skeleton's parent node, None for the 180-degree turn."""
     T, J = quats.shape[:2]
     buf = _Buffer()
     # skin weights: the 4 largest per vertex
@@ -84,8 +97,7 @@ def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray,
     # mesh node is a scene root of its own (glTF: a skinned mesh ignores its node's transforms, so
     # the validator wants it unparented); the turn reaches the mesh through the joints.
     joint_node = lambda j: 2 + j
-    nodes = [{"name": "camera_to_y_up", "rotation": _TURN_XYZW, "children": [joint_node(0)]},
-             {"name": "dog", "mesh": 0, "skin": 0}]
+    nodes = [_world_node(to_world) | {"children": [joint_node(0)]}, {"name": "dog", "mesh": 0, "skin": 0}]
     for j in range(J):
         node = {"name": JOINT_NAMES[j], "translation": [float(v) for v in offsets[j]]}   # offsets[0] = rest root
         kids = [joint_node(c) for c in range(J) if PARENTS[c] == j]

@@ -12,6 +12,8 @@ from ..refine.config import DEFAULT_REFINE, REFINE_MODES, FitConfig
 
 #: frames per second of the exports when neither --fps nor the recording gives one
 DEFAULT_FPS = 30.0
+#: the frames skeleton.bvh and animation.glb can be written in (PredictConfig.frame)
+FRAMES = ("floor", "camera")
 
 
 def _opt(default, help: str, **more):
@@ -39,6 +41,10 @@ class PredictConfig:
                            "frames (0 for unrelated frames).")
     fps: float | None = _opt(None, "Frame rate written to skeleton.bvh, animation.glb and the video; default: "
                              "the recording's (fps in its intrinsics.json), else 30.", type=float)
+    frame: str = _opt("floor", "Frame of skeleton.bvh and animation.glb: floor (gravity-aligned, y up, the floor "
+                      "fitted from the depth at y = 0; the camera frame when none is found) or camera (the camera "
+                      "frame turned 180 degrees about x). joints3d.csv and meshes/ stay in the camera frame.",
+                      choices=FRAMES)
     batch: int = _opt(16, "Frames per network batch.")
     device: str = _opt("cpu", "Where the network runs: cpu, cuda, cuda:1, ...")
 
@@ -53,6 +59,8 @@ class PredictConfig:
         fps_ok = self.fps is None or (isinstance(self.fps, (int, float)) and math.isfinite(self.fps) and self.fps > 0)
         if not fps_ok or not self.temporal >= 0:
             raise InputError("--fps must be > 0 and --temporal >= 0")
+        if self.frame not in FRAMES:
+            raise InputError(f"unknown frame '{self.frame}'; choose from {', '.join(FRAMES)}")
         if self.batch < 1:
             raise InputError("batch must be 1 or more")
         return self

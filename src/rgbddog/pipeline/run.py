@@ -41,7 +41,11 @@ class Prediction:
     ((frame, reason), ...) frames not used at all. With a refinement: dog (the fitted shape, a
     body.Dog), shape_coefficients (PCA, None for a given dog) and fit (per-frame pose: local rotations
     quats (F, 43, 4) with the root's body -> camera, translations (F, 43, 3), loss (F,)). config.fps is
-    the resolved frame rate (never None): what skeleton.bvh, animation.glb and the video use."""
+    the resolved frame rate (never None): what skeleton.bvh, animation.glb and the video use.
+    world: the frame skeleton.bvh and animation.glb are written in ("floor", "camera", or "camera (no
+    floor found ...)" when config.frame is floor but the depth shows none); cam_to_world: (4, 4) the
+    rigid map camera -> that frame (metres), None for the camera frame (the 180-degree turn about x);
+    floor: the fitted floor (n (3,), d), n.p + d = 0 in the camera frame, or None."""
     frames: np.ndarray
     joints3d: np.ndarray
     joints2d: np.ndarray
@@ -58,6 +62,9 @@ class Prediction:
     shape_coefficients: np.ndarray | None = None
     fit: FitResult | None = None
     depth: np.ndarray | None = field(default=None, repr=False, compare=False)   # (F, H, W) as given, for overlays
+    world: str = "camera"
+    cam_to_world: np.ndarray | None = field(default=None, compare=False)
+    floor: tuple | None = field(default=None, compare=False)
 
     @property
     def refined(self) -> bool:
@@ -65,8 +72,8 @@ class Prediction:
 
     def save(self, out_dir, meshes: bool = True, overlays: bool = True, video: str | None = None) -> list[str]:
         """Write joints3d.csv, joints2d.csv, overlays/NNNNNN.png, an optional video (.gif or .mp4, relative
-        to out_dir) and skipped.csv; with a refinement also joints3d_network.csv, skeleton.bvh (y-up),
-        animation.glb, meshes/NNNNNN.obj and shape.json. Each file is written atomically.
+        to out_dir) and skipped.csv; with a refinement also joints3d_network.csv, skeleton.bvh and
+        animation.glb (y-up, in the frame `world`), frame.json (that frame), meshes/NNNNNN.obj and shape.json. Each file is written atomically.
         Returns the names written."""
         from ..viz.overlay import check_video_path
         if video:
@@ -90,15 +97,44 @@ def _save_refinement(pred: Prediction, out: Path, meshes: bool) -> list[str]:
     from ..refine.sequence import write_animation_glb, write_meshes, write_skeleton_bvh
     frame_time = 1.0 / pred.config.fps
     write_joints3d(out / "joints3d_network.csv", pred.frames, pred.network_joints3d, pred.scores)
-    write_skeleton_bvh(out / "skeleton.bvh", pred.dog, pred.fit, frame_time)
-    write_animation_glb(out / "animation.glb", pred.dog, pred.fit, frame_time)
+    write_skeleton_bvh(out / "skeleton.bvh", pred.dog, pred.fit, frame_time, pred.cam_to_world)
+    write_animation_glb(out / "animation.glb", pred.dog, pred.fit, frame_time, pred.cam_to_world)
+    _save_frame(pred, out)
     n_mesh = write_meshes(out / "meshes", pred.dog, pred.fit, pred.frames) if meshes else 0
     coeffs = pred.shape_coefficients
     atomic_write_text(out / "shape.json", json.dumps({
         "shape": pred.config.shape, "coefficients": None if coeffs is None else [float(c) for c in coeffs],
         "bone_lengths_m": [float(b) for b in pred.dog.bone_lengths]}, indent=1) + "\n")
-    return ["joints3d_network.csv", "skeleton.bvh", "animation.glb", "shape.json"] + (
+    return ["joints3d_network.csv", "skeleton.bvh", "animation.glb", "frame.json", "shape.json"] + (
         [f"meshes/ ({n_mesh} OBJ)"] if meshes else [])
+
+
+def _save_frame(pred: Prediction, out: Path) -> None:
+    """frame.json: the frame of skeleton.bvh and animation.glb, its (4, 4) camera -> world map and the floor."""
+    from ..refine.sequence import CAM_TO_BVH
+    T = pred.cam_to_world
+    if T is None:
+        T = np.eye(4)
+        T[:3, :3] = CAM_TO_BVH
+    floor = None if pred.floor is None else {"normal": [float(v) for v in pred.floor[0]], "d_m": float(pred.floor[1])}
+    atomic_write_text(out / "frame.json", json.dumps({
+        "frame": pred.world, "cam_to_world": np.asarray(T).tolist(), "floor_plane_camera": floor}, indent=1) + "\n")
+
+
+def _world(cfg: PredictConfig, cam: Intrinsics, depth, masks, roots: np.ndarray) -> dict:
+    """The frame of the BVH and glTF: depth (F, H, W) as given, masks F (H, W) dog masks, roots (F, 3) the
+    dog's root per frame (camera, m) -> Prediction's world, cam_to_world and floor."""
+    if cfg.frame == "camera":
+        return {}
+    from ..segment.ground import floor_frame, floor_plane
+    plane = floor_plane([depth_metres(d) for d in depth], masks, cam)
+    ok = np.isfinite(roots).all(1)
+    if plane is None or not ok.any():
+        return {"world": "camera (no floor found in the depth; the camera frame turned 180 degrees about x)"}
+    root = roots[ok].mean(0)
+    if root @ plane[0] + plane[1] <= 0:
+        return {"world": "camera (the fitted plane is not under the dog; the camera frame turned 180 degrees about x)"}
+    return {"world": "floor", "cam_to_world": floor_frame(*plane, root), "floor": plane}
 
 
 def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | None) -> None:
@@ -199,7 +235,7 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
     present, else `segment.dog_mask` finds the dog). model, prior, shape_model: paths (default: the
     shipped ones, `rgbddog.shipped`) or, for model and prior, loaded objects. progress(stage, done,
     total): called as frames go through each stage. options: `PredictConfig` fields (decoder, flip,
-    scales, side_check, refine, shape, warm_start, temporal, fps, batch, device); fps None (the default)
+    scales, side_check, refine, shape, warm_start, temporal, fps, frame, batch, device); fps None (the default)
     is the recording's frame rate (fps in its intrinsics.json), else 30."""
     from ..net.infer import predict_frames
     from ..net.model import load_model
@@ -229,6 +265,7 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
     common = dict(frames=out.frames, scores=out.score, network_joints3d=out.joints_cam, network_joints2d=out.uv,
                   mask_area=out.mask_area, skipped=skipped, cam=cam, config=cfg, depth=depth[out.index])
     if cfg.refine == "none":
+        common |= _world(cfg, cam, depth[out.index], [dog_masks[i] for i in out.index], out.joints_cam[:, 0])
         return Prediction(joints3d=out.joints_cam, joints2d=out.uv, flagged=np.zeros(n, bool),
                           flag_reasons=("",) * n, **common)
 
@@ -245,5 +282,7 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
     joints = np.where(flagged[:, None, None], out.joints_cam, fit.joints_cam)
     uv = np.where(flagged[:, None, None], out.uv, project(joints, cam))
     reasons = tuple("prediction unusable (NaN or collapsed joints), not refined" if f else "" for f in flagged)
+    common |= _world(cfg, cam, depth[out.index], [dog_masks[i] for i in out.index],
+                     np.where(flagged[:, None], np.nan, fit.joints_cam[:, 0]))
     return Prediction(joints3d=joints, joints2d=uv, flagged=flagged, flag_reasons=reasons, dog=dog,
                       shape_coefficients=coeffs, fit=fit, **common)

@@ -5,7 +5,9 @@ the depth, and export the kinematic skeleton (BVH), the animated skinned dog (gl
 
 Camera frame: OpenCV axes (x right, y down, z forward), metres. The BVH is y-up (BVH's convention): it is
 the camera frame turned 180 degrees about x (y up, z towards the camera), so a viewer shows the dog
-upright as the camera saw it; the glTF is turned the same way.
+upright as the camera saw it; the glTF is turned the same way. Given a rigid map camera -> world
+(`cam_to_world`, (4, 4), e.g. the floor frame of `segment.ground.floor_frame`), both are written in
+that world frame instead.
 """
 from __future__ import annotations
 
@@ -67,18 +69,25 @@ def _filled_motion(dog: Dog, fit: FitResult):
             _filled(fit.translations, ok, np.zeros((43, 3))))
 
 
-def write_skeleton_bvh(path: Path, dog: Dog, fit: FitResult, frame_time: float) -> None:
-    """The fitted skeleton as BVH (y-up, see the module doc); flagged frames repeat the previous pose."""
+def write_skeleton_bvh(path: Path, dog: Dog, fit: FitResult, frame_time: float,
+                       cam_to_world: np.ndarray | None = None) -> None:
+    """The fitted skeleton as BVH: y-up (the 180-degree turn, see the module doc), or in the world frame
+    of cam_to_world ((4, 4) rigid, metres) when given; flagged frames repeat the previous pose."""
     q, root, t = _filled_motion(dog, fit)
-    q[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(CAM_TO_BVH), q[:, 0].shape), q[:, 0])
-    write_bvh(path, Motion(dog.offsets, q, root @ CAM_TO_BVH.T, t, frame_time))
+    R = CAM_TO_BVH if cam_to_world is None else np.asarray(cam_to_world)[:3, :3]
+    q[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(R), q[:, 0].shape), q[:, 0])
+    root = root @ R.T if cam_to_world is None else root @ R.T + np.asarray(cam_to_world)[:3, 3]
+    write_bvh(path, Motion(dog.offsets, q, root, t, frame_time))
 
 
-def write_animation_glb(path: Path, dog: Dog, fit: FitResult, frame_time: float) -> None:
-    """The fitted dog, skinned mesh and skeleton animated over the sequence, as binary glTF (io.gltf)."""
+def write_animation_glb(path: Path, dog: Dog, fit: FitResult, frame_time: float,
+                        cam_to_world: np.ndarray | None = None) -> None:
+    """The fitted dog, skinned mesh and skeleton animated over the sequence, as binary glTF (io.gltf):
+    under the 180-degree turn, or under cam_to_world ((4, 4) rigid, metres) when given."""
     from ..io.gltf import write_glb
     q, root, t = _filled_motion(dog, fit)
-    write_glb(path, dog.vertices_common, dog.faces, dog.weights, dog.offsets, q, root, t, frame_time)
+    write_glb(path, dog.vertices_common, dog.faces, dog.weights, dog.offsets, q, root, t, frame_time,
+              to_world=cam_to_world)
 
 
 def write_meshes(out_dir: Path, dog: Dog, fit: FitResult, frames: np.ndarray) -> int:
