@@ -342,7 +342,8 @@ def train_cmd(**options):
               "file name, relative to --out; frames at --fps.")
 def predict_cmd(input_path, out_dir, intrinsics, model_path, prior_path, meshes, overlays, video, **options):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
-    with --refine also the fitted skeleton.bvh, the animated dog animation.glb, meshes/ and shape.json.
+    with --refine also the fitted skeleton.bvh and the animated dog animation.glb (in the floor frame,
+    frame.json), meshes/ and shape.json.
 
     INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json) or one
     16-bit depth PNG with --intrinsics. Without masks the dog is found from the depth (floor removal).

@@ -1,4 +1,5 @@
-"""The floor plane, fitted from the paws where they are slowest (standing on it): RANSAC, then least squares.
+"""The floor plane, fitted from the paws where they are slowest (standing on it): RANSAC, then least squares
+(`segment.floor.ransac_plane`, `lsq_plane`: the same plane fits as the depth floor).
 
 There is no floor in a prediction's files, so it comes from the joints: the camera-frame positions of
 the four toe tips in the frames where each one moves least lie on the ground. Up (against gravity) is the
@@ -9,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..body.skeleton import JOINT_INDEX as J
 from ..errors import InputError
+from ..segment.floor import lsq_plane, ransac_plane
 
 
 @dataclass(frozen=True)
@@ -27,12 +28,6 @@ class Floor:
     def flatten(self, p: np.ndarray) -> np.ndarray:
         """(..., 3) points -> their projections onto the floor (camera frame)."""
         return p - self.height(p)[..., None] * self.up
-
-
-def _plane(pts):
-    c = pts.mean(0)
-    _, s, vt = np.linalg.svd(pts - c, full_matrices=False)
-    return c, vt[-1]
 
 
 def fit_floor(paws: np.ndarray, speed: np.ndarray, trunk: np.ndarray, slow_fraction: float = 0.3,
@@ -54,24 +49,15 @@ def fit_floor(paws: np.ndarray, speed: np.ndarray, trunk: np.ndarray, slow_fract
         raise InputError("too few paw positions to fit the floor; the prediction needs more frames")
     if tol is None:
         tol = max(0.015, 0.08 * float(np.nanmedian(np.linalg.norm(paws - trunk[:, None], axis=-1))))
-    rng = np.random.default_rng(seed)
-    best, best_n = None, -1
-    for _ in range(iters):
-        a, b, c = pts[rng.choice(len(pts), 3, replace=False)]
-        n = np.cross(b - a, c - a)
-        if np.linalg.norm(n) < 1e-9:
-            continue
-        n /= np.linalg.norm(n)
-        inl = np.abs((pts - a) @ n) < tol
-        if inl.sum() > best_n:
-            best, best_n = inl, int(inl.sum())
-    if best is None or best_n < 6:
+    plane = ransac_plane(pts, np.random.default_rng(seed), iters, tol)
+    best = None if plane is None else plane[2]
+    if best is None or best.sum() < 6:
         raise InputError("could not fit a floor plane to the paws; are all four legs in the prediction?")
     for _ in range(2):                       # least squares on the inliers, then once more on its inliers
-        c, n = _plane(pts[best])
+        c, n = lsq_plane(pts[best])
         best = np.abs((pts - c) @ n) < tol
         best = best if best.sum() >= 6 else np.abs((pts - c) @ n) < 2 * tol
-    c, n = _plane(pts[best])
+    c, n = lsq_plane(pts[best])
     if np.nanmedian((trunk - c) @ n) < 0:
         n = -n
     rms = float(np.sqrt(np.mean(((pts[best] - c) @ n) ** 2)))

@@ -1,7 +1,8 @@
 """Segmentation: which pixels of a depth frame are the dog.
 
 Today one documented fallback for recordings without masks (`floor.mask_from_depth`: floor plane
-removed, largest blob kept); given masks always win (`dog_mask`).
+removed, largest blob kept); given masks always win (`dog_mask`). `ground` fits a recording's floor
+and the gravity-aligned frame the BVH and glTF are written in.
 """
 from __future__ import annotations
 

@@ -16,10 +16,9 @@ from ..camera import back_project
 from ..errors import InputError
 
 
-def fit_floor(points: np.ndarray, rng: np.random.Generator, iters: int = 200, tol: float = 0.02):
-    """RANSAC plane through (N, 3) points -> (unit normal n, offset d) with n.p + d = 0, or None."""
-    if len(points) < 50:
-        return None
+def ransac_plane(points: np.ndarray, rng: np.random.Generator, iters: int = 200, tol: float = 0.02):
+    """The plane through 3 of the (N, 3) points that has the most points within `tol` (m) -> (unit normal
+    n, offset d, inliers (N,) bool) with n.p + d = 0, or None when every sample was degenerate."""
     best, best_count = None, 0
     for _ in range(iters):
         a, b, c = points[rng.choice(len(points), 3, replace=False)]
@@ -29,10 +28,26 @@ def fit_floor(points: np.ndarray, rng: np.random.Generator, iters: int = 200, to
             continue
         n = n / norm
         d = -n @ a
-        count = int((np.abs(points @ n + d) < tol).sum())
+        inliers = np.abs(points @ n + d) < tol
+        count = int(inliers.sum())
         if count > best_count:
-            best, best_count = (n, d), count
-    return best if best_count > 0.2 * len(points) else None
+            best, best_count = (n, d, inliers), count
+    return best
+
+
+def lsq_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares plane through (N >= 3, 3) points -> (centroid (3,), unit normal (3,), sign arbitrary)."""
+    c = points.mean(0)
+    return c, np.linalg.svd(points - c, full_matrices=False)[2][-1]
+
+
+def fit_floor(points: np.ndarray, rng: np.random.Generator, iters: int = 200, tol: float = 0.02):
+    """RANSAC plane through (N, 3) points -> (unit normal n, offset d) with n.p + d = 0, or None when
+    fewer than 50 points or under 20% of them lie on the best plane."""
+    if len(points) < 50:
+        return None
+    best = ransac_plane(points, rng, iters, tol)
+    return best[:2] if best is not None and best[2].sum() > 0.2 * len(points) else None
 
 
 def mask_from_depth(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float, max_depth: float = 6.0,

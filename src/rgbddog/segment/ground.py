@@ -17,7 +17,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..camera import Intrinsics, back_project
-from .floor import fit_floor
+from .floor import fit_floor, lsq_plane
 
 MAX_FRAMES = 10        # frames fitted per recording
 SAMPLE = 5000          # points per frame for RANSAC
@@ -30,8 +30,7 @@ def _refit(points: np.ndarray, n: np.ndarray, d: float) -> tuple[np.ndarray, flo
     n turned so that d >= 0 (the camera, at the origin, on the positive side)."""
     inl = points[np.abs(points @ n + d) < INLIER_TOL]
     if len(inl) >= 3:
-        c = inl.mean(0)
-        m = np.linalg.svd(inl - c, full_matrices=False)[2][-1]
+        c, m = lsq_plane(inl)
         n = m if m @ n >= 0 else -m
         d = -n @ c
     return (n, float(d)) if d >= 0 else (-n, -float(d))
