@@ -410,6 +410,19 @@ def gait_cmd(pred_dir, out_dir, fps):
     click.echo(f"wrote {out_dir}/{', '.join(written)}")
 
 
+@cli.command("view")
+@click.argument("pred_dir", metavar="PRED", type=click.Path(file_okay=False))
+@click.option("--recording", "recording", type=click.Path(), default=None,
+              help="The recording PRED was predicted from: adds its depth point cloud (dog + sparse background).")
+@click.option("--out", **_OUT_FILE, help="HTML file to write (one self-contained file, opens from disk).")
+def view_cmd(pred_dir, recording, out):
+    """A 3D viewer of a folder written by predict: one HTML file (three.js inlined, no network) with the
+    skeleton coloured by score, the depth point cloud, play/pause, a frame slider and orbit controls."""
+    from .viz.viewer import write_viewer
+    path = write_viewer(pred_dir, _out_file(out, ".html"), recording=recording)
+    click.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+
+
 # ------------------------------------------------------------------ prior
 
 @cli.group()
