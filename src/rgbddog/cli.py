@@ -234,14 +234,15 @@ def motion_generate(action, dog_spec, seconds, seed, speed, turn, out):
 @click.option("--out", **_OUT_FILE, help="GIF to write.")
 @click.option("--max-frames", type=int, default=60, show_default=True)
 def motion_view(bvh, dog_spec, out, max_frames):
-    """Draw a BVH motion as a GIF: skinned mesh and skeleton. The skeleton is the file's own
-    (frame 0, the neutral pose); --dog only shapes the flesh."""
+    """Draw a BVH motion as a GIF: skinned mesh and skeleton. The skeleton is the file's own (its rest pose:
+    frame 0 when that is neutral, else the OFFSETs in the dog's stance, as in a predicted skeleton.bvh);
+    --dog only shapes the flesh."""
     from .body.params import DogParams, load_params
     from .io.bvh import read_bvh
     from .motion.bind import dog_for_motion
     from .viz.anim import motion_gif
     _out_file(out, ".gif")
-    dog, shown = dog_for_motion(read_bvh(bvh), load_params(dog_spec) if dog_spec else DogParams("dog"))
+    dog, shown = dog_for_motion(read_bvh(bvh), load_params(dog_spec) if dog_spec else DogParams("dog"), rest="auto")
     _write(out, motion_gif(dog, shown, max_frames=max_frames, title=Path(bvh).stem))
 
 
