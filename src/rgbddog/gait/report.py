@@ -3,27 +3,26 @@ from __future__ import annotations
 
 import io
 import json
-import re
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from ..files import atomic_write, atomic_write_text
+from ..io.bvh import BvhError, parse_bvh
 from ..io.joints_csv import read_joints3d
 from .angles import joint_angles
 from .footfalls import PAWS, Gait, analyse_gait
 
 
 def read_frame_time(bvh: Path) -> float | None:
-    """The 'Frame Time:' of a BVH file (s), or None when the file or the line is missing."""
+    """The frame time of a BVH file (s, `io.bvh.parse_bvh`), or None when the file is missing or unreadable."""
     bvh = Path(bvh)
     if not bvh.is_file():
         return None
-    m = re.search(r"^\s*Frame Time:\s*([0-9.eE+-]+)", bvh.read_text(errors="replace"), re.M)
     try:
-        v = float(m.group(1)) if m else None
-    except ValueError:
+        v = parse_bvh(bvh.read_text(errors="replace"))[2]
+    except BvhError:
         return None
     return v if v and v > 0 else None
 

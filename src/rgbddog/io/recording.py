@@ -59,8 +59,30 @@ def read_depth_mm(path: Path) -> np.ndarray:
 
 
 def read_depth_png(path: Path) -> np.ndarray:
-    """16-bit depth PNG -> (H, W) float64 metres (`read_depth_mm` / 1000)."""
-    return read_depth_mm(path).astype(np.float64) / 1000.0
+    """16-bit depth PNG -> (H, W) float64 metres (`depth_metres` of `read_depth_mm`)."""
+    return depth_metres(read_depth_mm(path))
+
+
+def depth_metres(depth: np.ndarray) -> np.ndarray:
+    """One depth frame, integer millimetres or float metres -> float64 metres (non-finite -> 0, no reading)."""
+    if np.issubdtype(depth.dtype, np.integer):
+        return depth.astype(np.float64) / 1000.0
+    d = depth.astype(np.float64)
+    return np.where(np.isfinite(d), d, 0.0)
+
+
+class DepthMetres:
+    """A read-only view of (F, H, W) depth frames (mm or m) whose items are `depth_metres` frames,
+    converted when asked (a long recording is not copied as float64)."""
+
+    def __init__(self, depth: np.ndarray):
+        self.depth = depth
+
+    def __len__(self) -> int:
+        return len(self.depth)
+
+    def __getitem__(self, k: int) -> np.ndarray:
+        return depth_metres(self.depth[k])
 
 
 def read_mask_png(path: Path, shape: tuple[int, int]) -> np.ndarray:

@@ -23,7 +23,7 @@ from ..camera import Intrinsics, load_camera, project
 from ..errors import InputError
 from ..files import atomic_write, atomic_write_text
 from ..io.joints_csv import write_joints2d, write_joints3d
-from ..io.recording import read_recording
+from ..io.recording import DepthMetres, depth_metres, read_recording
 from ..refine.fit import FitResult
 from ..segment import dog_mask
 from ..shipped import network_path, prior_path, shape_model_path
@@ -111,11 +111,8 @@ def _save_refinement(pred: Prediction, out: Path, meshes: bool) -> list[str]:
 
 def _save_frame(pred: Prediction, out: Path) -> None:
     """frame.json: the frame of skeleton.bvh and animation.glb, its (4, 4) camera -> world map and the floor."""
-    from ..refine.sequence import CAM_TO_BVH
-    T = pred.cam_to_world
-    if T is None:
-        T = np.eye(4)
-        T[:3, :3] = CAM_TO_BVH
+    from ..refine.sequence import world_transform
+    T = world_transform(pred.cam_to_world)
     floor = None if pred.floor is None else {"normal": [float(v) for v in pred.floor[0]], "d_m": float(pred.floor[1])}
     atomic_write_text(out / "frame.json", json.dumps({
         "frame": pred.world, "cam_to_world": np.asarray(T).tolist(), "floor_plane_camera": floor}, indent=1) + "\n")
@@ -127,7 +124,7 @@ def _world(cfg: PredictConfig, cam: Intrinsics, depth, masks, roots: np.ndarray)
     if cfg.frame == "camera":
         return {}
     from ..segment.ground import floor_frame, floor_plane
-    plane = floor_plane([depth_metres(d) for d in depth], masks, cam)
+    plane = floor_plane(DepthMetres(depth), masks, cam)
     ok = np.isfinite(roots).all(1)
     if plane is None or not ok.any():
         return {"world": "camera (no floor found in the depth; the camera frame turned 180 degrees about x)"}
@@ -163,12 +160,13 @@ def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | Non
 
 # ---------------------------------------------------------------- inputs
 
-def depth_metres(depth: np.ndarray) -> np.ndarray:
-    """One depth frame, integer millimetres or float metres -> float64 metres (non-finite -> 0, no reading)."""
-    if np.issubdtype(depth.dtype, np.integer):
-        return depth.astype(np.float64) / 1000.0
-    d = depth.astype(np.float64)
-    return np.where(np.isfinite(d), d, 0.0)
+def _given_masks(masks, shape: tuple) -> list:
+    """(F, H, W) or (H, W) bool-like masks checked against the depth's (F, H, W) shape -> a list of F masks."""
+    m = np.asarray(masks, dtype=bool)
+    m = m[None] if m.ndim == 2 else m
+    if m.shape != tuple(shape):
+        raise InputError(f"masks are {m.shape} but the depth is {tuple(shape)}: one (H, W) mask per frame")
+    return list(m)
 
 
 def read_inputs(depth, intrinsics=None, masks=None):
@@ -179,10 +177,7 @@ def read_inputs(depth, intrinsics=None, masks=None):
         rec = read_recording(depth, intrinsics)
         given = [m if h else None for m, h in zip(rec.masks, rec.has_mask)]
         if masks is not None:
-            m = np.asarray(masks, dtype=bool)
-            if m.shape != rec.depth_mm.shape:
-                raise InputError(f"masks are {m.shape} but the recording's depth is {rec.depth_mm.shape}")
-            given = list(m)
+            given = _given_masks(masks, rec.depth_mm.shape)
         return rec.cam, rec.frames, rec.depth_mm, given, list(rec.skipped), rec.fps
     d = np.asarray(depth)
     d = d[None] if d.ndim == 2 else d
@@ -194,13 +189,7 @@ def read_inputs(depth, intrinsics=None, masks=None):
     cam = load_camera(intrinsics)
     if d.shape[1:] != (cam.height, cam.width):
         raise InputError(f"depth frames are {d.shape[2]}x{d.shape[1]} but the intrinsics say {cam.width}x{cam.height}")
-    given = [None] * len(d)
-    if masks is not None:
-        m = np.asarray(masks, dtype=bool)
-        m = m[None] if m.ndim == 2 else m
-        if m.shape != d.shape:
-            raise InputError(f"masks are {m.shape} but the depth is {d.shape}: one (H, W) mask per frame")
-        given = list(m)
+    given = [None] * len(d) if masks is None else _given_masks(masks, d.shape)
     return cam, np.arange(len(d)), d, given, [], None
 
 

@@ -27,7 +27,12 @@ from .config import REFINE_MODES, FitConfig
 from .fit import FitResult, PriorFitter, bad_frames
 from .shape import estimate_dog
 
-CAM_TO_BVH = np.diag([1.0, -1.0, -1.0])          # 180 degrees about x
+CAM_TO_Y_UP = np.diag([1.0, -1.0, -1.0, 1.0])    # camera -> y-up: 180 degrees about x, as a (4, 4) rigid map
+
+
+def world_transform(cam_to_world: np.ndarray | None) -> np.ndarray:
+    """The (4, 4) camera -> world map the BVH and glTF are written in: cam_to_world, or the y-up turn."""
+    return CAM_TO_Y_UP if cam_to_world is None else np.asarray(cam_to_world)
 
 
 def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path) -> tuple[Dog, np.ndarray | None]:
@@ -74,10 +79,9 @@ def write_skeleton_bvh(path: Path, dog: Dog, fit: FitResult, frame_time: float,
     """The fitted skeleton as BVH: y-up (the 180-degree turn, see the module doc), or in the world frame
     of cam_to_world ((4, 4) rigid, metres) when given; flagged frames repeat the previous pose."""
     q, root, t = _filled_motion(dog, fit)
-    R = CAM_TO_BVH if cam_to_world is None else np.asarray(cam_to_world)[:3, :3]
-    q[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(R), q[:, 0].shape), q[:, 0])
-    root = root @ R.T if cam_to_world is None else root @ R.T + np.asarray(cam_to_world)[:3, 3]
-    write_bvh(path, Motion(dog.offsets, q, root, t, frame_time))
+    T = world_transform(cam_to_world)
+    q[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(T[:3, :3]), q[:, 0].shape), q[:, 0])
+    write_bvh(path, Motion(dog.offsets, q, root @ T[:3, :3].T + T[:3, 3], t, frame_time))
 
 
 def write_animation_glb(path: Path, dog: Dog, fit: FitResult, frame_time: float,

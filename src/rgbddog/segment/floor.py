@@ -50,6 +50,19 @@ def fit_floor(points: np.ndarray, rng: np.random.Generator, iters: int = 200, to
     return best[:2] if best is not None and best[2].sum() > 0.2 * len(points) else None
 
 
+def floor_candidates(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float, rng: np.random.Generator,
+                     exclude: np.ndarray | None = None, max_depth: float = 6.0, sample: int = 5000) -> np.ndarray:
+    """Where to look for the floor: the back-projected valid readings (0 < z < max_depth, metres) of the
+    image's lower half, minus the (H, W) bool `exclude` -> (N, 3) camera points, at most `sample` (random)."""
+    H, W = depth_m.shape
+    v, u = np.mgrid[0:H, 0:W]
+    use = (depth_m > 0) & (depth_m < max_depth) & (v > H / 2)
+    if exclude is not None:
+        use &= ~exclude
+    pts = back_project(u[use], v[use], depth_m[use], fx, fy, cx, cy)
+    return pts[rng.choice(len(pts), sample, replace=False)] if len(pts) > sample else pts
+
+
 def mask_from_depth(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float, max_depth: float = 6.0,
                     floor_margin: float = 0.03, seed: int = 0) -> np.ndarray:
     """(H, W) depth in metres (0 = no reading), OpenCV intrinsics -> (H, W) bool mask of the largest object
@@ -61,11 +74,7 @@ def mask_from_depth(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: fl
     v, u = np.mgrid[0:H, 0:W]
     pts = back_project(u, v, depth_m, fx, fy, cx, cy)
     rng = np.random.default_rng(seed)
-    lower = valid & (v > H / 2)
-    sample = pts[lower]
-    if len(sample) > 5000:
-        sample = sample[rng.choice(len(sample), 5000, replace=False)]
-    plane = fit_floor(sample, rng)
+    plane = fit_floor(floor_candidates(depth_m, fx, fy, cx, cy, rng, max_depth=max_depth), rng)
     keep = valid.copy()
     if plane is not None:
         n, d = plane if plane[1] > 0 else (-plane[0], -plane[1])      # the camera (origin) on the positive side

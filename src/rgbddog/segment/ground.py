@@ -2,7 +2,7 @@
 
 `floor_plane` fits the floor once per recording: in up to 10 evenly spaced frames, the valid depth
 points of the lower half of the image minus the (slightly grown) dog mask, back-projected, get a
-RANSAC plane (`floor.fit_floor`) refined by least squares on its inliers; the recording's plane is
+RANSAC plane (`floor.floor_candidates`, `floor.fit_floor`) refined by least squares on its inliers; the recording's plane is
 the median over those frames. `floor_frame` turns it into the rigid map camera -> floor frame.
 
 Floor frame (metres, right-handed): y up (the floor normal, against gravity, on the camera's side of
@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..camera import Intrinsics, back_project
-from .floor import fit_floor, lsq_plane
+from ..camera import Intrinsics
+from .floor import fit_floor, floor_candidates, lsq_plane
 
 MAX_FRAMES = 10        # frames fitted per recording
 SAMPLE = 5000          # points per frame for RANSAC
@@ -38,14 +38,8 @@ def _refit(points: np.ndarray, n: np.ndarray, d: float) -> tuple[np.ndarray, flo
 
 def _frame_plane(depth_m: np.ndarray, mask: np.ndarray | None, cam: Intrinsics, rng: np.random.Generator):
     """(H, W) depth in metres, (H, W) bool dog mask or None -> (n (3,), d) of the floor in this frame, or None."""
-    H, W = depth_m.shape
-    v, u = np.mgrid[0:H, 0:W]
-    use = (depth_m > 0) & (depth_m < MAX_DEPTH) & (v > H / 2)
-    if mask is not None:
-        use &= ~ndimage.binary_dilation(np.asarray(mask, bool), iterations=3)
-    pts = back_project(u[use], v[use], depth_m[use], cam.fx, cam.fy, cam.cx, cam.cy)
-    if len(pts) > SAMPLE:
-        pts = pts[rng.choice(len(pts), SAMPLE, replace=False)]
+    dog = None if mask is None else ndimage.binary_dilation(np.asarray(mask, bool), iterations=3)
+    pts = floor_candidates(depth_m, cam.fx, cam.fy, cam.cx, cam.cy, rng, dog, MAX_DEPTH, SAMPLE)
     plane = fit_floor(pts, rng, tol=INLIER_TOL)
     return None if plane is None else _refit(pts, *plane)
 
