@@ -341,29 +341,37 @@ def train_cmd(**options):
 @click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
 @click.option("--video", default=None, help="Also write the overlays as a video: a .mp4 (needs rgbddog[video]) or .gif "
               "file name, relative to --out; frames at --fps.")
-def predict_cmd(input_path, out_dir, intrinsics, model_path, prior_path, meshes, overlays, video, **options):
+@click.option("--overwrite", is_flag=True, help="Replace an earlier rgbddog output in --out (whole: none of its files stay).")
+def predict_cmd(input_path, out_dir, intrinsics, model_path, prior_path, meshes, overlays, video, overwrite, **options):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
     with --refine also the fitted skeleton.bvh and the animated dog animation.glb (in the floor frame,
     frame.json), meshes/ and shape.json.
 
     INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json) or one
     16-bit depth PNG with --intrinsics. Without masks the dog is found from the depth (floor removal).
+    The output folder appears whole when the run ends, with rgbddog.json (what ran), or not at all.
     The options below --intrinsics are rgbddog.PredictConfig's fields."""
+    import numpy as np
+    from .files import output_folder
     from .pipeline import predict
+    from .pipeline.run import OUTPUT_NAMES
     from .viz.overlay import check_video_path
     PredictConfig(**options).validate()               # bad options fail before any frame is read
     if video:
         check_video_path(video)
-    with _Progress() as p:
+    folder = output_folder(out_dir, overwrite, {"input": str(input_path)}, OUTPUT_NAMES)   # --out checked now
+    with folder as tmp, _Progress() as p:
         pred = predict(input_path, intrinsics, model=model_path, prior=prior_path, progress=p.update, **options)
-    for fr in pred.frames[pred.flagged]:
-        click.echo(f"frame {fr}: prediction unusable (NaN or collapsed joints), not refined; flagged in joints3d.csv",
-                   err=True)
-    written = [w for w in pred.save(Path(out_dir), meshes=meshes, overlays=overlays, video=video) if w != "skipped.csv"]
+        p.close()
+        folder.info |= pred.provenance()
+        written = [w for w in pred.write(tmp, meshes=meshes, overlays=overlays, video=video) if w != "skipped.csv"]
+    for fr, r in zip(pred.frames[pred.flagged], np.asarray(pred.flag_reasons)[pred.flagged]):
+        click.echo(f"frame {fr}: flagged: {r}", err=True)
     for fr, r in pred.skipped:
         click.echo(f"skipped frame {fr}: {r}", err=True)
     click.echo(f"wrote {out_dir}/{', '.join(written)} for {len(pred.frames)} frames"
-               f"{f' ({len(pred.skipped)} skipped, see skipped.csv)' if pred.skipped else ''}")
+               f"{f' ({len(pred.skipped)} skipped, see skipped.csv)' if pred.skipped else ''}"
+               f"{f' ({int(pred.flagged.sum())} flagged)' if pred.flagged.any() else ''}")
 
 
 @cli.command("evaluate")

@@ -77,3 +77,21 @@ def test_bad_inputs(recording, tmp_path, capsys):
     assert code == 2 and "corrupt" in cap.err and not (tmp_path / "p4").exists()
     code, cap = run(["evaluate", "--pred", str(tmp_path), "--gt", str(recording / "gt.csv")], capsys)
     assert code == 2 and "not found" in cap.err
+
+
+def test_out_is_one_transaction(recording, tmp_path, capsys):
+    """A used --out is refused before any work; --overwrite replaces the earlier output whole (a stale
+    --refine run's files do not stay beside a --refine none run's); the folder carries rgbddog.json."""
+    pred = tmp_path / "pred"
+    run_ok(["predict", str(recording), "--out", str(pred), "--refine", "prior", "--no-overlays", "--no-meshes"], capsys)
+    assert (pred / "skeleton.bvh").is_file()
+    info = json.loads((pred / "rgbddog.json").read_text())
+    assert info["complete"] and info["config"]["refine"] == "prior" and info["frames"] == 8
+    code, cap = run(["predict", str(recording), "--out", str(pred), "--refine", "none"], capsys)
+    assert code == 2 and "not empty" in cap.err and "--overwrite" in cap.err
+    run_ok(["predict", str(recording), "--out", str(pred), "--refine", "none", "--no-overlays", "--overwrite"], capsys)
+    assert not (pred / "skeleton.bvh").exists() and not (pred / "joints3d_network.csv").exists()
+    assert not list(tmp_path.glob(".pred*"))
+    (pred / "notes.txt").write_text("the user's own file")        # not ours: never removed
+    code, cap = run(["predict", str(recording), "--out", str(pred), "--overwrite"], capsys)
+    assert code == 2 and "did not write" in cap.err and (pred / "notes.txt").is_file()

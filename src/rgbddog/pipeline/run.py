@@ -21,7 +21,7 @@ import numpy as np
 from ..body.dog import Dog
 from ..camera import Intrinsics, load_camera, project
 from ..errors import InputError
-from ..files import atomic_write, atomic_write_text
+from ..files import atomic_write, atomic_write_text, output_folder
 from ..io.joints_csv import write_joints2d, write_joints3d
 from ..io.recording import DepthMetres, depth_metres, read_recording
 from ..refine.fit import FitResult
@@ -70,10 +70,27 @@ class Prediction:
     def refined(self) -> bool:
         return self.fit is not None
 
-    def save(self, out_dir, meshes: bool = True, overlays: bool = True, video: str | None = None) -> list[str]:
+    def save(self, out_dir, meshes: bool = True, overlays: bool = True, video: str | None = None,
+             overwrite: bool = False) -> list[str]:
+        """Write what `rgbddog predict` writes (`write`) as one transaction (`files.output_folder`): the
+        folder appears whole, with rgbddog.json (what ran) last, or not at all. A non-empty `out_dir` is
+        refused unless `overwrite`, which replaces an earlier rgbddog output whole. Returns the names."""
+        with output_folder(out_dir, overwrite, self.provenance(), OUTPUT_NAMES) as tmp:
+            return self.write(tmp, meshes, overlays, video)
+
+    def provenance(self) -> dict:
+        """What rgbddog.json records: the version, the options, the frames used and skipped, the frame."""
+        from dataclasses import asdict
+        from .. import __version__
+        return {"written_by": f"rgbddog {__version__} predict", "config": asdict(self.config),
+                "frames": len(self.frames), "skipped": len(self.skipped), "flagged": int(self.flagged.sum()),
+                "refined": self.refined, "world": self.world}
+
+    def write(self, out_dir, meshes: bool = True, overlays: bool = True, video: str | None = None) -> list[str]:
         """Write joints3d.csv, joints2d.csv, overlays/NNNNNN.png, an optional video (.gif or .mp4, relative
         to out_dir) and skipped.csv; with a refinement also joints3d_network.csv, skeleton.bvh and
-        animation.glb (y-up, in the frame `world`), frame.json (that frame), meshes/NNNNNN.obj and shape.json. Each file is written atomically.
+        animation.glb (y-up, in the frame `world`), frame.json (that frame), meshes/NNNNNN.obj and
+        shape.json, into an existing or new folder as it is (each file atomic; `save` is the transaction).
         Returns the names written."""
         from ..viz.overlay import check_video_path
         if video:
@@ -91,6 +108,13 @@ class Prediction:
         return (["joints3d.csv", "joints2d.csv"] + (["overlays/", "contact_sheet.png"] if overlays else [])
                 + ([video] if video else [])
                 + refined + (["skipped.csv"] if self.skipped else []))
+
+
+#: What `write` can put in a folder (and earlier versions did, before rgbddog.json): `save` with overwrite
+#: replaces a folder holding only these (plus evaluate's metrics.json); a video's name is the user's.
+OUTPUT_NAMES = ("joints3d.csv", "joints2d.csv", "overlays", "contact_sheet.png", "skipped.csv", "joints3d_network.csv",
+                "skeleton.bvh", "animation.glb", "frame.json", "meshes", "shape.json", "metrics.json",
+                "overlay.gif", "overlay.mp4")
 
 
 def _save_refinement(pred: Prediction, out: Path, meshes: bool) -> list[str]:
