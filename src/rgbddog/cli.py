@@ -392,15 +392,23 @@ def evaluate_cmd(pred_dir, gt_path, name, method):
 @cli.command("export")
 @click.argument("pred_dir", metavar="PRED", type=click.Path(file_okay=False))
 @click.option("--format", "fmt", type=click.Choice(TRACK_FORMATS), required=True,
-              help="anipose: 3D CSV (as 'anipose triangulate' writes); dlc: DeepLabCut 2D .csv or .h5.")
-@click.option("--out", **_OUT_FILE, help="File to write: .csv (anipose, dlc) or .h5 (dlc, needs rgbddog[export]).")
+              help="anipose: 3D CSV (as 'anipose triangulate' writes); dlc: DeepLabCut 2D .csv or .h5; "
+                   "sleap: SLEAP analysis .h5 or .slp (2D); nwb: NWB with ndx-pose (3D, metres).")
+@click.option("--out", **_OUT_FILE, help="File to write: .csv (anipose, dlc), .h5 (dlc, sleap), .slp (sleap) or "
+                                         ".nwb (nwb); .h5, .slp and .nwb need rgbddog[export].")
 @click.option("--units", type=click.Choice(list(TRACK_UNITS)), default="mm", show_default=True,
-              help="anipose: unit of x, y, z and error.")
-def export_cmd(pred_dir, fmt, out, units):
-    """A folder written by predict -> another tool's track file: Anipose 3D (camera frame, joints3d.csv) or
-    DeepLabCut 2D (pixels, joints2d.csv). See docs/exports.md."""
+              help="anipose: unit of x, y, z, error and center.")
+@click.option("--frame", type=click.Choice(["camera", "floor"]), default=None,
+              help="anipose, nwb: the 3D frame; default floor when PRED's frame.json has one, else camera.")
+@click.option("--recording", type=click.Path(), default=None,
+              help="The recording PRED was predicted from: SLEAP's video (its depth PNGs) and NWB's frame rate.")
+@click.option("--fps", type=float, default=None,
+              help="nwb: frame rate when PRED has no skeleton.bvh (default: the recording's, else 30).")
+def export_cmd(pred_dir, fmt, out, units, frame, recording, fps):
+    """A folder written by predict -> another tool's track file: Anipose 3D CSV or NWB (floor or camera frame,
+    joints3d.csv), DeepLabCut or SLEAP 2D (pixels, joints2d.csv). See docs/exports.md."""
     from .io.tracks import export_tracks
-    click.echo(f"wrote {export_tracks(pred_dir, fmt, out, units)}")
+    click.echo(f"wrote {export_tracks(pred_dir, fmt, out, units, frame, recording, fps)}")
 
 
 @cli.command("gait")
