@@ -434,10 +434,13 @@ def gait_cmd(pred_dir, out_dir, fps):
 @click.option("--out", **_OUT_FILE, help="HTML file to write (one self-contained file, opens from disk).")
 def view_cmd(pred_dir, recording, out):
     """A 3D viewer of a folder written by predict: one HTML file (three.js inlined, no network) with the
-    skeleton coloured by score, the depth point cloud, play/pause, a frame slider and orbit controls."""
+    skeleton coloured by score, the fitted dog's skinned mesh (from animation.glb; a prediction with a
+    refinement), the depth point cloud, play/pause, a frame slider, orbit controls and checkboxes to show
+    or hide mesh, cloud and skeleton."""
     from .viz.viewer import write_viewer
     path = write_viewer(pred_dir, _out_file(out, ".html"), recording=recording)
-    click.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+    mesh = "" if (Path(pred_dir) / "animation.glb").is_file() else "; no mesh: PRED has no animation.glb (--refine none)"
+    click.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB{mesh})")
 
 
 # ------------------------------------------------------------------ prior

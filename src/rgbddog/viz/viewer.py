@@ -1,10 +1,21 @@
-"""A self-contained 3D viewer: one HTML file with the predicted skeleton (coloured by confidence) and,
-given the recording, its depth point cloud, per frame; play/pause, a frame slider, orbit controls.
+"""A self-contained 3D viewer: one HTML file with the predicted skeleton (coloured by confidence), the
+fitted dog's skinned mesh (predictions with a refinement) and, given the recording, its depth point
+cloud, per frame; play/pause, a frame slider, orbit controls, checkboxes for mesh / cloud / skeleton.
 
 three.js (package data `assets/three.module.min.js`, MIT, its licence header kept) is inlined into the
 page as text and imported from a blob URL, so the file opens from file:// with no server and no
 network. Data is JSON in the page: points as int16 millimetres, joints as float32, base64-encoded.
 Coordinates are the camera frame (x right, y down, z forward), shown with y up (x, -y, -z).
+
+The mesh is read from PRED/animation.glb, the skinned dog io.gltf writes (rest mesh, top-4 joints and
+weights, inverse bind matrices, per-frame local rotations and translations); the page skins it on the
+GPU with three.js SkinnedMesh, its skeleton under the same 180-degree turn about x as the points, so
+the glb's world node (the floor frame or the turn) is not used and mesh, joints and cloud share the
+camera frame. Frames the refinement flagged (joints3d.csv `flagged`) hide the mesh.
+
+Test hooks (scripts/check_viewer.sh): `<body data-viewer>` is "ready" after the first render or
+"error: ..." after an uncaught error or a console.error; data-frame is the frame shown, data-mesh
+"on" or "none"; a URL hash `#frame=K` shows frame index K (0-based) paused.
 """
 from __future__ import annotations
 
@@ -18,7 +29,7 @@ from ..body.skeleton import JOINT_NAMES, PARENTS
 from ..camera import back_project
 from ..errors import InputError
 from ..files import atomic_write_text
-from ..io.joints_csv import read_joints3d
+from ..io.joints_csv import read_table
 from ..shipped import asset_path
 
 THREE_JS = "three.module.min.js"
@@ -50,18 +61,103 @@ def frame_points(depth_mm: np.ndarray, mask: np.ndarray, cam, dog_points: int = 
     return pts(vv, uu), pts(bv, bu)
 
 
+def read_glb(path: Path) -> tuple[dict, bytes]:
+    """A binary glTF file -> (its JSON document, its BIN chunk); InputError if it is not one."""
+    data = Path(path).read_bytes()
+    if len(data) < 28 or data[:4] != b"glTF":
+        raise InputError(f"'{path}' is not a binary glTF (.glb) file")
+    n_json = int.from_bytes(data[12:16], "little")
+    try:
+        doc = json.loads(data[20:20 + n_json])
+    except ValueError:
+        raise InputError(f"'{path}' is a damaged binary glTF file: its JSON chunk does not parse") from None
+    n_bin = int.from_bytes(data[20 + n_json:24 + n_json], "little")
+    return doc, data[28 + n_json:28 + n_json + n_bin]
+
+
+def glb_accessor(doc: dict, binary: bytes, index: int) -> np.ndarray:
+    """Accessor `index` of a glb as stored -> (count, components) array (float32, uint16 or uint32)."""
+    acc = doc["accessors"][index]
+    view = doc["bufferViews"][acc["bufferView"]]
+    width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc["type"]]
+    dtype = {5126: "<f4", 5123: "<u2", 5125: "<u4"}[acc["componentType"]]
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    return np.frombuffer(binary, dtype, acc["count"] * width, start).reshape(acc["count"], width)
+
+
+def quantised_weights(weights: np.ndarray) -> np.ndarray:
+    """(V, 4) skin weights, rows summing to 1 -> uint8 rows summing to exactly 255 (the largest absorbs
+    the rounding), so that three.js's normalised weights still sum to 1 and do not pull the mesh to the origin."""
+    q = np.rint(np.asarray(weights, np.float64) * 255).astype(np.int64)
+    rows = np.arange(len(q))
+    top = np.argmax(q, axis=1)
+    q[rows, top] += 255 - q.sum(1)
+    return q.astype(np.uint8)
+
+
+def _glb_animation(doc: dict, get, nodes: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The glb's one animation sampled at its keys -> (rotations (T, J, 4) x, y, z, w; translations (T, J, 3))
+    of the joint nodes `nodes`, float32 as stored."""
+    anim = doc["animations"][0]
+    local = {(c["target"]["node"], c["target"]["path"]): get(anim["samplers"][c["sampler"]]["output"])
+             for c in anim["channels"]}
+    return (np.stack([local[(n, "rotation")] for n in nodes], 1),
+            np.stack([local[(n, "translation")] for n in nodes], 1))
+
+
+def _glb_dog(doc: dict, binary: bytes) -> tuple[np.ndarray, ...]:
+    """io.gltf's skinned dog -> (rest vertices (V, 3), faces (F*3, 1), joints (V, 4), weights (V, 4), inverse
+    bind matrices (43, 16), rotations (T, 43, 4), translations (T, 43, 3)), as stored; KeyError if the
+    file is not that (e.g. other joints)."""
+    get = lambda i: glb_accessor(doc, binary, i)
+    skin, prim = doc["skins"][0], doc["meshes"][0]["primitives"][0]
+    nodes, attrs = skin["joints"], prim["attributes"]
+    if [doc["nodes"][n].get("name") for n in nodes] != list(JOINT_NAMES):
+        raise KeyError("joint names")
+    return (*(get(i) for i in (attrs["POSITION"], prim["indices"], attrs["JOINTS_0"], attrs["WEIGHTS_0"],
+                               skin["inverseBindMatrices"])), *_glb_animation(doc, get, nodes))
+
+
+def skin_data(pred_dir: Path, n_frames: int, fitted: np.ndarray) -> dict | None:
+    """PRED/animation.glb -> the page's mesh (None when there is none): vertices (V, 3) float32 rest mesh,
+    faces (F, 3) uint16/uint32, joints/weights (V, 4) uint8 (top 4), ibm (43, 16) float32 inverse bind
+    matrices (column-major), rot (T, 43, 4) float32 local rotations (x, y, z, w) and pos (T, 43, 3)
+    local translations (the root's: its camera-frame position, m), fitted (T,) uint8 frames to show."""
+    path = pred_dir / "animation.glb"
+    if not path.is_file():
+        return None
+    doc, binary = read_glb(path)
+    try:
+        verts, faces, joints, weights, ibm, rot, pos = _glb_dog(doc, binary)
+    except (KeyError, IndexError, TypeError, ValueError):
+        raise InputError(f"'{path}' is not the animated {len(JOINT_NAMES)}-joint dog rgbddog predict writes") from None
+    if len(rot) != n_frames:
+        raise InputError(f"'{path}' has {len(rot)} frames but joints3d.csv {n_frames}: "
+                         "are they from the same prediction?")
+    return {"vertices": _b64(verts.astype("<f4")), "index32": len(verts) >= 65536,
+            "faces": _b64(faces.astype("<u2" if len(verts) < 65536 else "<u4")),
+            "joints": _b64(joints.astype(np.uint8)), "weights": _b64(quantised_weights(weights)),
+            "ibm": _b64(ibm.astype("<f4")), "rot": _b64(rot.astype("<f4")), "pos": _b64(pos.astype("<f4")),
+            "fitted": _b64(np.asarray(fitted, np.uint8))}
+
+
 def viewer_data(pred_dir: str | Path, recording: str | Path | None = None) -> dict:
-    """The page's data: frames, joints (float32 metres), scores, parents and, with a recording, points."""
+    """The page's data: frames, joints (float32 metres), scores, parents, the skinned mesh (`skin_data`, None
+    without animation.glb) and, with a recording, points."""
     pred_dir = Path(pred_dir)
     path = pred_dir / "joints3d.csv"
     if not path.is_file():
         raise InputError(f"'{pred_dir}' has no joints3d.csv: give a folder written by rgbddog predict")
-    frames, joints, scores = read_joints3d(path)
+    table = read_table(path, ["frame"], ("x", "y", "z", "score"))
+    frames, scores = table["frame"].astype(int), table["score"]
+    joints = np.stack([table["x"], table["y"], table["z"]], -1)
+    fitted = table["flagged"] == 0 if "flagged" in table else np.ones(len(frames), bool)
     finite = np.isfinite(joints).all(-1)
     joints = np.where(finite[..., None], joints, 0.0)
     data = {"frames": [int(f) for f in frames], "names": list(JOINT_NAMES), "parents": [int(p) for p in PARENTS],
             "joints": _b64(joints.astype("<f4")), "valid": _b64(finite.astype(np.uint8)),
-            "scores": _b64(np.nan_to_num(scores, nan=0.0).astype("<f4")), "points": None}
+            "scores": _b64(np.nan_to_num(scores, nan=0.0).astype("<f4")), "points": None,
+            "skin": skin_data(pred_dir, len(frames), fitted)}
     if recording is not None:
         from ..io.recording import read_recording
         rec = read_recording(recording)
@@ -116,11 +212,22 @@ html,body{margin:0;height:100%;overflow:hidden;background:#1b1d22;color:#ddd;fon
 #info{position:absolute;left:12px;top:8px;line-height:1.5;pointer-events:none}
 .key{display:inline-block;width:90px;height:8px;background:linear-gradient(90deg,#e03020,#e0c020,#30c040);vertical-align:middle}
 button{min-width:64px}
+#error{color:#ff7060}
 </style></head><body>
+<script>
+// test hook: any uncaught error or console.error marks the page (scripts/check_viewer.sh reads the DOM)
+function rgbddogFail(msg) { document.body.dataset.viewer = 'error: ' + msg;
+  const e = document.getElementById('error'); if (e) e.textContent = 'error: ' + msg; }
+window.addEventListener('error', e => rgbddogFail(e.message || String(e)));
+window.addEventListener('unhandledrejection', e => rgbddogFail(String(e.reason)));
+const rgbddogConsoleError = console.error.bind(console);
+console.error = (...a) => { rgbddogFail(a.map(String).join(' ')); rgbddogConsoleError(...a); };
+</script>
 <div id="view"></div>
-<div id="info"><b>@TITLE@</b><br><span id="label"></span><br>score <span class="key"></span> 0 .. 1<br>
+<div id="info"><b>@TITLE@</b><br><span id="label"></span><br><span id="note"></span><div id="error"></div>score <span class="key"></span> 0 .. 1<br>
 drag: rotate, wheel: zoom, right-drag: pan, space: play/pause</div>
-<div id="bar"><button id="play">pause</button><input id="slider" type="range" min="0" value="0" step="1"><span id="num"></span></div>
+<div id="bar"><button id="play">pause</button><input id="slider" type="range" min="0" value="0" step="1"><span id="num"></span>
+<label><input type="checkbox" id="show-mesh" checked> mesh</label><label><input type="checkbox" id="show-cloud" checked> cloud</label><label><input type="checkbox" id="show-skeleton" checked> skeleton</label></div>
 <script id="rgbddog-data" type="application/json">@DATA@</script>
 <script id="three-src" type="text/plain">@THREE@</script>
 <script type="module">
@@ -161,7 +268,8 @@ const jointGeo = new THREE.BufferGeometry();
 jointGeo.setAttribute('position', new THREE.BufferAttribute(new Float32Array(J * 3), 3));
 jointGeo.setAttribute('color', new THREE.BufferAttribute(new Float32Array(J * 3), 3));
 const jointPts = new THREE.Points(jointGeo, new THREE.PointsMaterial({size: 0.025, vertexColors: true, depthTest: false}));
-bones.material.depthTest = false; bones.renderOrder = 2; jointPts.renderOrder = 3;
+for (const m of [bones.material, jointPts.material]) { m.depthTest = false; m.transparent = true; }  // drawn after the (transparent) mesh
+bones.renderOrder = 2; jointPts.renderOrder = 3;
 scene.add(bones, jointPts);
 
 const dogGeo = new THREE.BufferGeometry(), bgGeo = new THREE.BufferGeometry();
@@ -169,6 +277,40 @@ const dogCloud = new THREE.Points(dogGeo, new THREE.PointsMaterial({size: 0.008,
 const bgCloud = new THREE.Points(bgGeo, new THREE.PointsMaterial({size: 0.012, color: 0x707780}));
 if (pts) scene.add(dogCloud, bgCloud);
 scene.add(new THREE.AxesHelper(0.1));
+
+// the fitted dog: animation.glb's rest mesh skinned on the GPU by 43 bones (local rotations and translations
+// per frame), the bones under the turn (x, y, z) -> (x, -y, -z) that toView applies to joints and points
+function skinnedDog(S) {
+  const geo = new THREE.BufferGeometry();
+  geo.setAttribute('position', new THREE.BufferAttribute(new Float32Array(bytes(S.vertices)), 3));
+  geo.setIndex(new THREE.BufferAttribute(S.index32 ? new Uint32Array(bytes(S.faces)) : new Uint16Array(bytes(S.faces)), 1));
+  geo.setAttribute('skinIndex', new THREE.BufferAttribute(new Uint8Array(bytes(S.joints)), 4));
+  geo.setAttribute('skinWeight', new THREE.BufferAttribute(new Uint8Array(bytes(S.weights)), 4, true));  // rows sum to 255
+  geo.computeVertexNormals();
+  const ibm = new Float32Array(bytes(S.ibm)), bones = [], inverses = [], turn = new THREE.Group();
+  turn.rotation.x = Math.PI;
+  for (let j = 0; j < J; j++) { const b = new THREE.Bone(); b.name = D.names[j]; bones.push(b);
+    (D.parents[j] < 0 ? turn : bones[D.parents[j]]).add(b); inverses.push(new THREE.Matrix4().fromArray(ibm, 16 * j)); }
+  const mesh = new THREE.SkinnedMesh(geo, new THREE.MeshLambertMaterial({color: 0xa98bd1, transparent: true, opacity: 0.8}));
+  mesh.frustumCulled = false;                 // its bounding sphere would be the rest pose's
+  mesh.bind(new THREE.Skeleton(bones, inverses), new THREE.Matrix4());
+  scene.add(turn, mesh);
+  return {mesh, bones, nv: geo.attributes.position.count, rot: new Float32Array(bytes(S.rot)), pos: new Float32Array(bytes(S.pos)), fitted: new Uint8Array(bytes(S.fitted))};
+}
+const dog = D.skin ? skinnedDog(D.skin) : null;
+scene.add(camera, new THREE.HemisphereLight(0xffffff, 0x505058, 2.6));
+const sun = new THREE.DirectionalLight(0xffffff, 2.4);
+sun.position.set(0.5, 1, 0.2); camera.add(sun);
+function poseDog(k) { // -> whether frame k shows the mesh (the refinement fitted it)
+  if (!dog) return false;
+  for (let j = 0; j < J; j++) { dog.bones[j].quaternion.fromArray(dog.rot, 4 * (k * J + j)); dog.bones[j].position.fromArray(dog.pos, 3 * (k * J + j)); }
+  return dog.fitted[k] === 1; }
+const show = {mesh: document.getElementById('show-mesh'), cloud: document.getElementById('show-cloud'), skeleton: document.getElementById('show-skeleton')};
+if (!dog) { show.mesh.checked = false; show.mesh.disabled = true; }
+if (!pts) { show.cloud.checked = false; show.cloud.disabled = true; }
+document.getElementById('note').textContent = dog ? `mesh: the fitted dog (animation.glb, ${dog.nv} vertices)`
+  : 'no mesh: PRED has no animation.glb (predicted with --refine none)';
+document.body.dataset.mesh = dog ? 'on' : 'none';
 
 // orbit target: the median joint over all frames
 function median(a) { a = a.slice().sort((x, y) => x - y); return a.length ? a[a.length >> 1] : 0; }
@@ -209,9 +351,16 @@ function showFrame(k) { cur = k;
   boneGeo.attributes.position.needsUpdate = true; boneGeo.attributes.color.needsUpdate = true;
   jointGeo.attributes.position.needsUpdate = true; jointGeo.attributes.color.needsUpdate = true;
   if (pts) { setCloud(dogGeo, pts.dog[k]); setCloud(bgGeo, pts.bg[k]); }
+  const fitted = poseDog(k);
   slider.value = String(k); num.textContent = `${k + 1}/${F}`;
-  label.textContent = `frame ${D.frames[k]}, mean score ${(mean / Math.max(n, 1)).toFixed(2)}` + (pts ? `, ${pts.dog[k].length / 3} dog points` : ', no recording');
+  label.textContent = `frame ${D.frames[k]}, mean score ${(mean / Math.max(n, 1)).toFixed(2)}` + (pts ? `, ${pts.dog[k].length / 3} dog points` : ', no recording')
+    + (dog && !fitted ? ', not fitted: no mesh' : '');
+  document.body.dataset.frame = String(k); applyShown();
 }
+function applyShown() { bones.visible = jointPts.visible = show.skeleton.checked;
+  dogCloud.visible = bgCloud.visible = show.cloud.checked;
+  if (dog) dog.mesh.visible = show.mesh.checked && dog.fitted[cur] === 1; }
+for (const c of Object.values(show)) c.addEventListener('change', applyShown);
 let playing = F > 1, last = performance.now(), acc = 0;
 const playBtn = document.getElementById('play');
 function setPlaying(p) { playing = p; playBtn.textContent = p ? 'pause' : 'play'; }
@@ -222,10 +371,14 @@ window.addEventListener('keydown', e => { if (e.code === 'Space') { e.preventDef
   else if (e.code === 'ArrowRight') { setPlaying(false); showFrame((cur + 1) % F); } else if (e.code === 'ArrowLeft') { setPlaying(false); showFrame((cur + F - 1) % F); } });
 function resize() { const w = view.clientWidth || window.innerWidth, h = view.clientHeight || window.innerHeight; renderer.setSize(w, h); camera.aspect = w / h; camera.updateProjectionMatrix(); }
 window.addEventListener('resize', resize); resize();
-showFrame(0);
+function frameFromHash() { // '#frame=K': show frame index K, paused (the screenshot test's hook)
+  const m = /(?:^#|&)frame=(\d+)/.exec(location.hash);
+  if (m) { setPlaying(false); showFrame(Math.min(F - 1, parseInt(m[1]))); } }
+window.addEventListener('hashchange', frameFromHash);
+showFrame(0); frameFromHash();
 function tick(now) { if (playing) { acc += now - last; const step = 1000 / D.fps; if (acc >= step) { acc %= step; showFrame((cur + 1) % F); } } last = now;
   renderer.render(scene, camera); requestAnimationFrame(tick); }
 renderer.render(scene, camera);
-document.body.dataset.viewer = 'ready';   // scripts/check_viewer.sh looks for this
+if (!document.body.dataset.viewer) document.body.dataset.viewer = 'ready';   // scripts/check_viewer.sh looks for this
 requestAnimationFrame(tick);
 """
