@@ -1,4 +1,5 @@
-"""Pinhole depth cameras: intrinsics, sensors, poses, camera files, projection and back-projection.
+"""Pinhole depth cameras: intrinsics, lens distortion, sensors, poses, camera files, projection and
+back-projection.
 
 Camera frame: OpenCV axes (x right, y down, z forward), metres. World frame:
 the motion's (y up). A camera pose is the rigid map world -> camera:
@@ -58,28 +59,315 @@ def intrinsics_from_dict(d: dict, where: str = "intrinsics") -> Intrinsics:
     return cam.validate()
 
 
-def load_camera(spec) -> Intrinsics:
-    """A sensor name (kinect_v2, azure_kinect, realsense_d435), a JSON file with width, height, fx, fy,
-    cx, cy, a dict of those, an Intrinsics, or None for the Kinect v2."""
+# ---------------------------------------------------------------- lens distortion
+
+#: distortion model names of ROS, RealSense, OpenCV and Kalibr -> the two models undistorted here
+_OPENCV_MODELS = ("opencv", "plumb_bob", "rational_polynomial", "brown_conrady", "radtan", "radial_tangential")
+_FISHEYE_MODELS = ("fisheye", "equidistant", "kannala_brandt4", "kannala_brandt")
+
+
+@dataclass(frozen=True)
+class Distortion:
+    """Lens distortion of a camera, the map from ideal (pinhole) to observed image points.
+    model: "opencv" (coeffs k1, k2, p1, p2[, k3[, k4, k5, k6]]: OpenCV's rational model, ROS plumb_bob /
+    rational_polynomial, RealSense and Azure Kinect Brown-Conrady) or "fisheye" (k1..k4, OpenCV's
+    equidistant model). max_radius: the largest normalised radius (x/z, y/z) the calibration is valid for
+    (Azure Kinect's metric radius), None for no limit."""
+    model: str
+    coeffs: tuple
+    max_radius: float | None = None
+
+
+def make_distortion(model: str | None, coeffs, max_radius: float | None = None,
+                    where: str = "camera") -> Distortion | None:
+    """A distortion model name (ROS, RealSense, OpenCV, Kalibr spellings) and its coefficients ->
+    a Distortion, or None when every coefficient is 0 (a pinhole camera)."""
+    try:
+        c = [float(x) for x in (coeffs if coeffs is not None else [])]
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: distortion coefficients must be numbers, got {coeffs!r}") from None
+    if not all(math.isfinite(x) for x in c):
+        raise InputError(f"{where}: distortion coefficients must be finite, got {c}")
+    if not any(c):
+        return None
+    name = (model or "opencv").strip().lower().replace(" ", "_").replace("-", "_")
+    if name in _OPENCV_MODELS:
+        if len(c) > 8 and any(c[8:]):
+            raise InputError(f"{where}: {len(c)} distortion coefficients (thin prism or tilt terms) are not supported; "
+                             "recalibrate with the 5- or 8-coefficient model")
+        if len(c) < 4:
+            raise InputError(f"{where}: distortion model {model} needs at least k1, k2, p1, p2, got {len(c)} coefficients")
+        return Distortion("opencv", tuple((c + [0.0] * 8)[:8]), max_radius)
+    if name in _FISHEYE_MODELS:
+        if len(c) != 4:
+            raise InputError(f"{where}: fisheye distortion needs 4 coefficients (k1..k4), got {len(c)}")
+        return Distortion("fisheye", tuple(c), max_radius)
+    raise InputError(f"{where}: distortion model '{model}' with non-zero coefficients is not supported "
+                     f"(supported: {', '.join(_OPENCV_MODELS + _FISHEYE_MODELS)}); undistort the images first")
+
+
+def distort_normalised(x: np.ndarray, y: np.ndarray, dist: Distortion) -> tuple[np.ndarray, np.ndarray]:
+    """Ideal normalised image points (x/z, y/z) -> where the lens puts them (still normalised)."""
+    if dist.model == "fisheye":
+        k1, k2, k3, k4 = dist.coeffs
+        r = np.hypot(x, y)
+        th = np.arctan(r)
+        th2 = th * th
+        thd = th * (1 + th2 * (k1 + th2 * (k2 + th2 * (k3 + th2 * k4))))
+        s = np.where(r > 1e-12, thd / np.maximum(r, 1e-12), 1.0)
+        return x * s, y * s
+    k1, k2, p1, p2, k3, k4, k5, k6 = dist.coeffs
+    r2 = x * x + y * y
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return xd, yd
+
+
+def undistort_index(cam: Intrinsics, dist: Distortion) -> np.ndarray:
+    """For each pixel of the pinhole image `cam` (same size and K as the distorted one), the flat index
+    of the nearest pixel of the distorted image that sees the same ray, or -1 where none does (outside
+    the image, or beyond the calibration's max_radius). The same map as OpenCV's
+    initUndistortRectifyMap(K, D, None, K) sampled with INTER_NEAREST: depth values are picked, never
+    blended across an edge. Depth z (along the optical axis) is unchanged by undistortion."""
+    v, u = np.mgrid[0:cam.height, 0:cam.width].astype(np.float64)
+    x, y = (u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy
+    xd, yd = distort_normalised(x, y, dist)
+    ud = np.floor(cam.fx * xd + cam.cx + 0.5)
+    vd = np.floor(cam.fy * yd + cam.cy + 0.5)
+    ok = np.isfinite(ud) & np.isfinite(vd) & (ud >= 0) & (ud < cam.width) & (vd >= 0) & (vd < cam.height)
+    if dist.max_radius is not None:
+        ok &= x * x + y * y <= dist.max_radius ** 2
+    idx = np.full((cam.height, cam.width), -1, np.int64)
+    idx[ok] = vd[ok].astype(np.int64) * cam.width + ud[ok].astype(np.int64)
+    return idx
+
+
+def remap_index(image: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """`image` (H, W) resampled by an `undistort_index` map; -1 -> 0 (no reading / not the dog)."""
+    flat = image.reshape(-1)
+    out = flat[np.maximum(index, 0)]
+    out[index < 0] = 0
+    return out.reshape(index.shape)
+
+
+# ---------------------------------------------------------------- camera files
+
+#: Azure Kinect depth modes: (calibration image binned resolution, crop offset, output resolution), as the
+#: Azure Kinect SDK's transformation_get_mode_specific_depth_camera_calibration converts the raw calibration
+AZURE_DEPTH_MODES = {
+    "NFOV_2X2BINNED": ((512, 512), (96, 90), (320, 288)),
+    "NFOV_UNBINNED": ((1024, 1024), (192, 180), (640, 576)),
+    "WFOV_2X2BINNED": ((512, 512), (0, 0), (512, 512)),
+    "WFOV_UNBINNED": ((1024, 1024), (0, 0), (1024, 1024)),
+    "PASSIVE_IR": ((1024, 1024), (0, 0), (1024, 1024)),
+}
+
+CAMERA_FORMATS = ("rgbddog JSON (width, height, fx, fy, cx, cy)", "Open3D intrinsic JSON", "ROS camera_info YAML",
+                  "OpenCV calibration YAML/XML", "Azure Kinect calibration JSON")
+
+
+def azure_depth_camera(calibration, depth_mode: str | None = None, image_size: tuple[int, int] | None = None,
+                       where: str = "Azure Kinect calibration") -> tuple[Intrinsics, Distortion | None]:
+    """Azure Kinect calibration JSON (text or parsed: CalibrationInformation.Cameras[], the depth camera at
+    Location CALIBRATION_CameraLocationD0) -> the depth camera of one depth mode in pixels.
+    ModelParameters are [cx, cy, fx, fy, k1..k6, codx, cody, p2, p1(, metric_radius)], normalised by the
+    1024x1024 sensor with (0, 0) at the top-left pixel's corner; as the SDK does, they are scaled to the
+    mode's binned resolution, shifted by its crop offset and by -0.5 px (OpenCV's pixel-centre convention).
+    depth_mode: NFOV_UNBINNED, NFOV_2X2BINNED, WFOV_UNBINNED, WFOV_2X2BINNED or PASSIVE_IR; None: the mode
+    whose resolution is image_size (W, H), else NFOV_UNBINNED (the recorder's default).
+    codx, cody (the old Rational6KT model's centre of distortion, 0 for Brown-Conrady) are ignored."""
+    if isinstance(calibration, (str, bytes)):
+        try:
+            calibration = json.loads(calibration)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise InputError(f"{where} is not valid JSON") from None
+    try:
+        cams = calibration["CalibrationInformation"]["Cameras"]
+        cam = next(c for c in cams if c.get("Location") == "CALIBRATION_CameraLocationD0")
+        p = [float(x) for x in cam["Intrinsics"]["ModelParameters"]]
+        model = str(cam["Intrinsics"].get("ModelType", "CALIBRATION_LensDistortionModelBrownConrady"))
+    except (KeyError, TypeError, ValueError, AttributeError, StopIteration):
+        raise InputError(f"{where}: no depth camera (CalibrationInformation.Cameras[] with Location "
+                         "CALIBRATION_CameraLocationD0 and Intrinsics.ModelParameters)") from None
+    if len(p) < 14:
+        raise InputError(f"{where}: the depth camera has {len(p)} ModelParameters, expected 14 "
+                         "(cx, cy, fx, fy, k1..k6, codx, cody, p2, p1)")
+    if not ("BrownConrady" in model or "Rational6KT" in model):
+        raise InputError(f"{where}: lens model {model} is not supported (BrownConrady or Rational6KT)")
+    if depth_mode is None:
+        depth_mode = next((m for m, (_, _, out) in AZURE_DEPTH_MODES.items()
+                           if image_size is not None and tuple(out) == tuple(image_size)), "NFOV_UNBINNED")
+    mode = str(depth_mode).upper().removeprefix("K4A_DEPTH_MODE_")
+    if mode not in AZURE_DEPTH_MODES:
+        raise InputError(f"{where}: depth mode '{depth_mode}' has no depth camera "
+                         f"(one of {', '.join(AZURE_DEPTH_MODES)})")
+    (bw, bh), (ox, oy), (w, h) = AZURE_DEPTH_MODES[mode]
+    cx, cy, fx, fy = p[0] * bw - ox - 0.5, p[1] * bh - oy - 0.5, p[2] * bw, p[3] * bh
+    k1, k2, k3, k4, k5, k6, _codx, _cody, p2, p1 = p[4:14]
+    radius = cam.get("MetricRadius", p[14] if len(p) > 14 else None)
+    radius = float(radius) if radius and float(radius) > 0 else None
+    return (Intrinsics(w, h, fx, fy, cx, cy).validate(),
+            make_distortion("opencv", [k1, k2, p1, p2, k3, k4, k5, k6], radius, where))
+
+
+def pinhole_camera(width, height, K, dist_model, dist_coeffs, where: str) -> tuple[Intrinsics, Distortion | None]:
+    """Image size, a 3x3 camera matrix (9 numbers, row-major) and distortion -> (Intrinsics, Distortion)."""
+    try:
+        k = [float(x) for x in np.asarray(K, dtype=np.float64).reshape(-1)]
+        if len(k) != 9:
+            raise ValueError
+        cam = Intrinsics(int(width), int(height), k[0], k[4], k[2], k[5])
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: needs the image width and height and a 3x3 camera matrix, "
+                         f"got width {width!r}, height {height!r}, matrix {K!r}") from None
+    if abs(k[1]) > 1e-9 * max(abs(k[0]), 1.0):
+        raise InputError(f"{where}: the camera matrix has skew {k[1]}; only skew-free cameras are supported")
+    coeffs = None if dist_coeffs is None else np.asarray(dist_coeffs, dtype=np.float64).reshape(-1)
+    return cam.validate(), make_distortion(dist_model, coeffs, None, where)
+
+
+def _matrix_data(node):
+    """A matrix as ROS YAML or a dict-parsed OpenCV file stores it ({rows, cols, data} or a list) -> data."""
+    if isinstance(node, dict):
+        return node.get("data")
+    return node
+
+
+def _camera_from_dict(d: dict, where: str, image_size=None) -> tuple[Intrinsics, Distortion | None]:
+    """A parsed camera file (any JSON/YAML format of CAMERA_FORMATS) -> (Intrinsics, Distortion | None)."""
+    if "CalibrationInformation" in d:
+        return azure_depth_camera(d, None, image_size, where)
+    if "intrinsic_matrix" in d:                           # Open3D: column-major 3x3
+        m = d["intrinsic_matrix"]
+        try:
+            K = np.asarray(m, dtype=np.float64).reshape(3, 3).T
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: intrinsic_matrix must be 9 numbers (Open3D, column-major), got {m!r}") from None
+        return pinhole_camera(d.get("width"), d.get("height"), K, None, None, where)
+    if "camera_matrix" in d or "K" in d:                  # ROS camera_info YAML (or a CameraInfo as a dict)
+        K = _matrix_data(d.get("camera_matrix", d.get("K")))
+        D = _matrix_data(d.get("distortion_coefficients", d.get("D")))
+        return pinhole_camera(d.get("image_width", d.get("width")), d.get("image_height", d.get("height")), K,
+                        d.get("distortion_model"), D, where)
+    if any(k in d for k in ("width", "height", "fx", "fy", "cx", "cy")):
+        return intrinsics_from_dict(d, where), None
+    raise InputError(f"{where}: not a known camera file ({'; '.join(CAMERA_FORMATS)})")
+
+
+def _opencv_storage(path: Path, where: str) -> tuple[Intrinsics, Distortion | None]:
+    """An OpenCV FileStorage file (YAML or XML, as cv2.FileStorage writes a calibration)."""
+    try:
+        import cv2
+    except ImportError:
+        raise InputError(f"{where} is an OpenCV calibration file: reading it needs OpenCV "
+                         "(pip install opencv-python-headless)") from None
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as e:
+        raise InputError(f"{where}: OpenCV cannot parse it ({str(e).strip().splitlines()[-1][:120]})") from None
+    try:
+        def node(*names):
+            for n in names:
+                nd = fs.getNode(n)
+                if not nd.empty():
+                    return nd
+            return None
+
+        def value(nd):
+            if nd is None:
+                return None
+            if nd.isMap():
+                try:
+                    m = nd.mat()                      # an opencv-matrix
+                except cv2.error:
+                    m = None
+                if m is not None:
+                    return m
+                nd = nd.getNode("data")               # a ROS-style {rows, cols, data} map
+                if nd.empty():
+                    return None
+            if nd.isSeq():
+                return [nd.at(i).real() for i in range(nd.size())]
+            if nd.isString():
+                return nd.string()
+            return nd.real()
+
+        K = value(node("camera_matrix", "K", "cameraMatrix", "intrinsic_matrix", "M"))
+        D = value(node("distortion_coefficients", "D", "dist_coeffs", "distCoeffs", "distortion"))
+        w, h = value(node("image_width", "width")), value(node("image_height", "height"))
+        size = value(node("image_size", "imageSize"))
+        model = value(node("distortion_model"))
+    finally:
+        fs.release()
+    if (w is None or h is None) and size is not None and len(np.asarray(size).reshape(-1)) == 2:
+        w, h = np.asarray(size).reshape(-1)
+    if K is None:
+        raise InputError(f"{where}: no camera matrix (camera_matrix or K) in the OpenCV file")
+    return pinhole_camera(w, h, K, model if isinstance(model, str) else None, D, where)
+
+
+def _yaml(text: str, path: Path, where: str):
+    """Plain YAML (ROS camera_info) -> dict: PyYAML, else OpenCV's FileStorage reader, else an InputError."""
+    try:
+        import yaml
+    except ImportError:
+        try:
+            import cv2  # noqa: F401 (FileStorage reads ROS YAML too)
+        except ImportError:
+            raise InputError(f"{where} looks like YAML: reading it needs PyYAML (pip install pyyaml)") from None
+        return None                                       # the caller reads it with cv2.FileStorage
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return "bad"
+
+
+def load_camera_model(spec, image_size: tuple[int, int] | None = None) -> tuple[Intrinsics, Distortion | None]:
+    """Anything `load_camera` takes -> (pinhole Intrinsics, lens Distortion or None). Camera files are
+    recognised by their content: rgbddog JSON, Open3D intrinsic JSON, ROS camera_info YAML, OpenCV
+    calibration YAML/XML (cv2.FileStorage), Azure Kinect calibration JSON (image_size (W, H) picks its
+    depth mode, else NFOV_UNBINNED). A dict may be any of the JSON/YAML layouts."""
     if spec is None:
-        return KINECT_V2
+        return KINECT_V2, None
     if isinstance(spec, Intrinsics):
-        return spec.validate()
+        return spec.validate(), None
     if isinstance(spec, dict):
-        return intrinsics_from_dict(spec)
+        return _camera_from_dict(spec, "intrinsics", image_size)
     spec = str(spec)
     if spec in SENSORS:
-        return SENSORS[spec]
+        return SENSORS[spec], None
     path = Path(spec)
     if not path.is_file():
         raise InputError(f"camera '{spec}' is neither a sensor ({', '.join(SENSORS)}) nor a file")
+    where = f"camera file '{spec}'"
     try:
-        d = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise InputError(f"camera file '{spec}' is not valid JSON; it needs width, height, fx, fy, cx, cy") from None
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise InputError(f"{where} is not a text file; camera files are {'; '.join(CAMERA_FORMATS)}") from None
+    head = text.lstrip()
+    if head.startswith(("{", "[")):
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError:
+            raise InputError(f"{where} is not valid JSON; it needs width, height, fx, fy, cx, cy") from None
+    elif head.startswith(("%YAML", "<?xml", "<opencv_storage")) or "opencv-matrix" in text:
+        return _opencv_storage(path, where)
+    else:
+        d = _yaml(text, path, where)
+        if d is None:
+            return _opencv_storage(path, where)
     if not isinstance(d, dict):
-        raise InputError(f"camera file '{spec}' is not a JSON object with width, height, fx, fy, cx, cy")
-    return intrinsics_from_dict(d, f"camera file '{spec}'")
+        raise InputError(f"{where} is not a camera file: expected one of {'; '.join(CAMERA_FORMATS)}")
+    return _camera_from_dict(d, where, image_size)
+
+
+def load_camera(spec) -> Intrinsics:
+    """A sensor name (kinect_v2, azure_kinect, realsense_d435), a camera file (`load_camera_model`: rgbddog
+    JSON with width, height, fx, fy, cx, cy; Open3D, ROS, OpenCV or Azure Kinect calibration files), a dict
+    of those, an Intrinsics, or None for the Kinect v2 -> the pinhole intrinsics (lens distortion, if the
+    file has any, is dropped here: `io.sensors.open_recording` undistorts the frames)."""
+    return load_camera_model(spec)[0]
 
 
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:

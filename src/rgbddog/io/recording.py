@@ -1,12 +1,13 @@
-"""The recording format, read and written: folders as `rgbddog render` writes them, or single depth PNGs.
+"""The recording format, read and written: folders as `rgbddog render` writes them, or single depth files;
+`open_recording` also opens Azure Kinect .mkv and RealSense .bag files (`io.sensors`).
 
-A folder holds `depth/NNNNNN.png` (16-bit, millimetres, 0 = no reading), optional
-`mask/NNNNNN.png` (dog = non-zero), `intrinsics.json` (width, height, fx, fy, cx, cy, optionally
-`fps`, the recording's frame rate, and for rendered recordings the camera pose world -> camera) and,
-for rendered recordings, `gt.csv`
-(`io.joints_csv`). The frame number of a file is the last group of digits in its name
-(`000123.png`, `00_00000123.png` as in the RGBD-Dog dataset). Depth is millimetres in files,
-metres in memory.
+A folder holds `depth/NNNNNN.png` (16-bit, millimetres, 0 = no reading; also 16-bit/float TIFF and
+.npy frames), optional `mask/NNNNNN.png` (dog = non-zero), `intrinsics.json` (width, height, fx, fy,
+cx, cy, optionally `fps`, the recording's frame rate, and for rendered recordings the camera pose
+world -> camera; or any camera file `camera.load_camera_model` reads) and, for rendered recordings,
+`gt.csv` (`io.joints_csv`). The frame number of a file is the last group of digits in its name
+(`000123.png`, `00_00000123.png` as in the RGBD-Dog dataset). Depth is uint16 millimetres as read
+(`sensors.depth_to_mm`), metres in the pipeline. Formats and options: docs/recordings.md.
 """
 from __future__ import annotations
 
@@ -14,14 +15,17 @@ import io
 import json
 import math
 import re
+import struct
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..camera import Intrinsics, load_camera
+from ..camera import Intrinsics, load_camera_model
 from ..errors import InputError
 from ..files import atomic_write, atomic_write_text
+from .sensors import BagSource, Frame, FrameSource, MkvSource, check_depth_scale, depth_to_mm  # noqa: F401
 
 
 @dataclass(frozen=True)
@@ -40,22 +44,77 @@ def frame_number(path: Path) -> int:
 
 # ---------------------------------------------------------------- reading
 
-def read_depth_mm(path: Path) -> np.ndarray:
-    """16-bit single-channel PNG in millimetres -> (H, W) uint16 millimetres. Refuses 8-bit and colour
+#: depth file types of a recording folder (16-bit PNG, TIFF of integers or float metres, NumPy .npy)
+DEPTH_SUFFIXES = (".png", ".tif", ".tiff", ".npy")
+#: the PIL exceptions of an unreadable, truncated or oversized image
+_IMAGE_ERRORS = (OSError, SyntaxError, ValueError, EOFError, IndexError, TypeError, struct.error)
+
+
+def _image_errors():
+    from PIL import Image
+    return _IMAGE_ERRORS + (Image.DecompressionBombError,)
+
+
+def read_depth_file(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """One depth file (16-bit PNG, TIFF: 16-bit or wider integers, or float metres; .npy: (H, W) integers
+    or floats, read with allow_pickle=False) -> the (H, W) array as stored (`sensors.depth_to_mm` makes it
+    millimetres). size (W, H): the size the file must have, checked from the header before the pixels are
+    decoded, so an image claiming 30000x30000 is refused without decoding it. Refuses colour and 8-bit
     images, which are not depth (a common mix-up with the RGB stream or a normalised preview)."""
+    path = Path(path)
+    if path.suffix.lower() == ".npy":
+        return _read_npy(path, size)
     from PIL import Image, UnidentifiedImageError
     try:
-        with Image.open(path) as im:
-            mode, arr = im.mode, np.asarray(im)
-    except (UnidentifiedImageError, OSError) as e:
-        raise InputError(f"'{path}' is not a readable image ({e.__class__.__name__})") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)   # the size is checked below
+            with Image.open(path) as im:
+                mode, (w, h) = im.mode, im.size
+                if size is not None and (w, h) != tuple(size):
+                    raise InputError(f"image is {w}x{h} but the intrinsics say {size[0]}x{size[1]}")
+                arr = np.asarray(im)
+    except InputError:
+        raise
+    except UnidentifiedImageError:
+        raise InputError(f"'{path}' is not a readable image (UnidentifiedImageError)") from None
+    except Image.DecompressionBombError:
+        raise InputError(f"'{path}' claims more pixels than any depth camera has (DecompressionBombError): "
+                         "a corrupt or hostile file") from None
+    except _IMAGE_ERRORS as e:
+        raise InputError(f"'{path}' is not a readable image ({e.__class__.__name__}: truncated or corrupt?)") from None
     if arr.ndim != 2:
-        raise InputError(f"'{path}' has {arr.shape[-1]} channels (mode {mode}): depth must be a single-channel "
-                         "16-bit PNG in millimetres, not a colour image")
-    if arr.dtype != np.uint16 and mode not in ("I;16", "I"):
+        raise InputError(f"'{path}' has {arr.shape[-1] if arr.ndim == 3 else arr.ndim} channels (mode {mode}): depth "
+                         "must be a single-channel 16-bit PNG in millimetres, not a colour image")
+    if arr.dtype.itemsize < 2 or arr.dtype == bool:
         raise InputError(f"'{path}' is {arr.dtype} (mode {mode}): depth must be a 16-bit PNG in millimetres; "
                          "an 8-bit image has lost the depth values")
-    return arr.astype(np.uint16)
+    return arr
+
+
+def _read_npy(path: Path, size: tuple[int, int] | None) -> np.ndarray:
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)      # the header only, until sliced
+    except (ValueError, OSError, EOFError) as e:
+        raise InputError(f"'{path}' is not a readable .npy array ({e.__class__.__name__}: "
+                         f"{str(e).splitlines()[0][:100]})") from None
+    if not isinstance(arr, np.ndarray):
+        raise InputError(f"'{path}' holds several arrays: a depth .npy holds one (H, W) array")
+    if arr.ndim == 3 and arr.shape[-1] == 1:
+        arr = arr[..., 0]
+    if arr.ndim != 2:
+        raise InputError(f"'{path}' is an array of shape {arr.shape}: a depth frame is one (H, W) array")
+    if size is not None and arr.shape != (size[1], size[0]):
+        raise InputError(f"image is {arr.shape[1]}x{arr.shape[0]} but the intrinsics say {size[0]}x{size[1]}")
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)) or arr.dtype.itemsize < 2:
+        raise InputError(f"'{path}' is {arr.dtype}: depth must be 16-bit or wider integers, or floats in metres")
+    return np.array(arr)
+
+
+def read_depth_mm(path: Path, depth_scale: float | None = None) -> np.ndarray:
+    """A depth file (`read_depth_file`: 16-bit PNG in millimetres, TIFF, .npy) -> (H, W) uint16
+    millimetres (`sensors.depth_to_mm`; depth_scale metres per unit, default 0.001 for integers and
+    1.0 for floats)."""
+    return depth_to_mm(read_depth_file(path), depth_scale)
 
 
 def read_depth_png(path: Path) -> np.ndarray:
@@ -87,12 +146,19 @@ class DepthMetres:
 
 def read_mask_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
     """Mask PNG (dog = non-zero; the first channel of a colour image) -> (H, W) bool, checked against
-    its depth image's shape."""
+    its depth image's shape (from the header, before decoding)."""
     from PIL import Image
     try:
-        with Image.open(path) as im:
-            arr = np.asarray(im)
-    except OSError as e:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                if im.size != (shape[1], shape[0]):
+                    raise InputError(f"mask '{path}' is {im.size[0]}x{im.size[1]} but its depth image is "
+                                     f"{shape[1]}x{shape[0]}")
+                arr = np.asarray(im)
+    except InputError:
+        raise
+    except _image_errors() as e:
         raise InputError(f"mask '{path}' is not a readable image ({e.__class__.__name__})") from None
     if arr.ndim == 3:
         arr = arr[..., 0]
@@ -101,33 +167,125 @@ def read_mask_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
     return arr > 0
 
 
-def list_frames(input_path: str | Path, intrinsics=None) -> tuple[Intrinsics, list[FrameFile]]:
-    """A recording folder or one depth PNG -> (camera, frames in frame order). intrinsics: anything
-    `camera.load_camera` takes; default for a folder: its intrinsics.json."""
-    p = Path(input_path)
+def _mask_for(mask_dir: Path, depth: Path) -> Path | None:
+    """The mask of a depth file: mask/ the same name, else mask/ the same stem .png."""
+    for m in (mask_dir / depth.name, mask_dir / (depth.stem + ".png")):
+        if m.is_file():
+            return m
+    return None
+
+
+def camera_prefix(path: Path) -> str:
+    """The part of a frame file's name before its frame number ('cam0_000012.png' -> 'cam0')."""
+    digits = list(re.finditer(r"\d+", path.stem))
+    return path.stem[:digits[-1].start()].rstrip("_-. ") if digits else path.stem
+
+
+def _depth_files(depth_dir: Path, camera: str | None) -> list[Path]:
+    files = sorted(f for f in depth_dir.iterdir() if f.suffix.lower() in DEPTH_SUFFIXES and f.is_file()
+                   and not f.name.startswith("."))
+    if camera is not None:
+        picked = [f for f in files if f.name.startswith(camera)]
+        if files and not picked:
+            prefixes = sorted({camera_prefix(f) for f in files})
+            raise InputError(f"no depth files in '{depth_dir}' start with '{camera}': the cameras there are "
+                             f"{', '.join(repr(p) for p in prefixes[:8])}; pass one of them as --camera")
+        files = picked
+    return files
+
+
+def list_frames(input_path: str | Path, intrinsics=None, camera: str | None = None) -> tuple[Intrinsics, list[FrameFile]]:
+    """A recording folder or one depth file -> (camera, frames in frame order). intrinsics: anything
+    `camera.load_camera` takes; default for a folder: its intrinsics.json. camera: keep only the files
+    whose name starts with this prefix (several cameras' frames in one folder). Two files of one frame
+    number are a one-line InputError naming both and the fix (--camera)."""
+    cam, _, frames = _list_frames(Path(input_path), intrinsics, camera)
+    return cam, frames
+
+
+def _peek_size(path: Path) -> tuple[int, int] | None:
+    """(W, H) of a depth file from its header, or None (an Azure calibration's mode is picked by it)."""
+    try:
+        if path.suffix.lower() == ".npy":
+            a = np.load(path, mmap_mode="r", allow_pickle=False)
+            return (a.shape[1], a.shape[0]) if a.ndim >= 2 else None
+        from PIL import Image
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with Image.open(path) as im:
+                return im.size
+    except Exception:                                   # unreadable: the frame is skipped with its reason later
+        return None
+
+
+def _list_frames(p: Path, intrinsics, camera):
     if p.is_file():
         if intrinsics is None:
             raise InputError(f"'{p.name}' is a single image: pass --intrinsics FILE (JSON with width, height, "
                              "fx, fy, cx, cy) or a sensor name such as kinect_v2")
-        mask = p.parent.parent / "mask" / p.name if p.parent.name == "depth" else None
-        return load_camera(intrinsics), [FrameFile(frame_number(p), p, mask if mask and mask.is_file() else None)]
+        mask = _mask_for(p.parent.parent / "mask", p) if p.parent.name == "depth" else None
+        cam, dist = load_camera_model(intrinsics, _peek_size(p))
+        return cam, dist, [FrameFile(frame_number(p), p, mask)]
     if not p.is_dir():
         raise InputError(f"input '{p}' not found")
     depth_dir = p / "depth" if (p / "depth").is_dir() else p
-    files = sorted(depth_dir.glob("*.png"))
+    files = _depth_files(depth_dir, camera)
     if not files:
-        raise InputError(f"no depth PNGs in '{depth_dir}' (expected {p}/depth/NNNNNN.png)")
+        raise InputError(f"no depth files in '{depth_dir}' (expected {p}/depth/NNNNNN.png, .tif or .npy)")
     cam_spec = intrinsics if intrinsics is not None else (
         str(p / "intrinsics.json") if (p / "intrinsics.json").is_file() else None)
     if cam_spec is None:
         raise InputError(f"no intrinsics.json in '{p}': pass --intrinsics FILE or a sensor name (kinect_v2, ...)")
     mask_dir = p / "mask"
-    frames = []
-    for f in files:
-        m = mask_dir / f.name
-        frames.append(FrameFile(frame_number(f), f, m if m.is_file() else None))
-    frames.sort(key=lambda x: x.frame)
-    return load_camera(cam_spec), frames
+    frames = sorted((FrameFile(frame_number(f), f, _mask_for(mask_dir, f)) for f in files), key=lambda x: x.frame)
+    for a, b in zip(frames, frames[1:]):
+        if a.frame == b.frame:
+            pa, pb = camera_prefix(a.depth), camera_prefix(b.depth)
+            fix = (f"pass --camera {pa!r} (or {pb!r}) to read one camera's files" if pa != pb else
+                   "keep one file per frame number (e.g. only .png or only .npy)")
+            raise InputError(f"'{a.depth.name}' and '{b.depth.name}' are both frame {a.frame} in '{depth_dir}': {fix}")
+    cam, dist = load_camera_model(cam_spec, _peek_size(frames[0].depth))
+    return cam, dist, frames
+
+
+class FolderSource(FrameSource):
+    """A recording folder (`list_frames`) or one depth file as a FrameSource. Units: depth_scale, else
+    millimetres for integer files and metres for float files, checked for a plausible median depth
+    (`sensors.check_depth_units`) since the files do not say. Lens distortion: the camera file's, if any.
+    fps: the folder's intrinsics.json (`recording_fps`)."""
+
+    def __init__(self, path: Path, intrinsics=None, depth_scale: float | None = None, camera: str | None = None):
+        cam, dist, self.files = _list_frames(Path(path), intrinsics, camera)
+        super().__init__(path, cam, dist, recording_fps(path), len(self.files), depth_scale,
+                         check_units=depth_scale is None)
+
+    def _items(self):
+        size = (self.cam.width, self.cam.height)
+        for f in self.files:
+            yield f.frame, None, (lambda f=f: self._read(f, size))
+
+    @staticmethod
+    def _read(f: FrameFile, size):
+        d = read_depth_file(f.depth, size)
+        return d, (read_mask_png(f.mask, d.shape) if f.mask else None)
+
+
+def open_recording(path: str | Path, intrinsics=None, depth_scale: float | None = None,
+                   camera: str | None = None) -> FrameSource:
+    """A recording -> a FrameSource that reads its frames one at a time: a folder (DIR/depth/*.png|tif|npy,
+    DIR/mask/, DIR/intrinsics.json, or a flat folder of depth files), one depth file, an Azure Kinect .mkv
+    or a RealSense .bag (those two need pip install 'rgbddog[sensors]'). intrinsics: a camera for
+    `camera.load_camera_model`, overriding the recording's own; depth_scale: metres per depth unit in the
+    files (default: the format's, millimetres for integer images); camera: for a folder, the file-name
+    prefix of one camera's frames ('cam0'); for a .bag, text in the depth topic's name. docs/recordings.md."""
+    p = Path(path)
+    scale = check_depth_scale(depth_scale)
+    suffix = p.suffix.lower()
+    if p.is_file() and suffix == ".mkv":
+        return MkvSource(p, intrinsics, scale)
+    if p.is_file() and suffix == ".bag":
+        return BagSource(p, intrinsics, scale, camera)
+    return FolderSource(p, intrinsics, scale, camera)
 
 
 @dataclass(frozen=True)
@@ -135,7 +293,8 @@ class Recording:
     """Depth frames read once. frames (F,) frame numbers; depth_mm (F, H, W) uint16 millimetres
     (0 = no reading); masks (F, H, W) bool, meaningful where has_mask (F,) is set; skipped:
     ((frame, reason), ...) for files that could not be read; fps: frames per second from the folder's
-    intrinsics.json (`recording_fps`), None when it has none (or for a single PNG)."""
+    intrinsics.json (`recording_fps`) or the sensor file, None when it has none (or for a single PNG);
+    timestamps (F,) seconds where the format stores them (MKV, .bag), else None."""
     cam: Intrinsics
     frames: np.ndarray
     depth_mm: np.ndarray
@@ -143,6 +302,7 @@ class Recording:
     has_mask: np.ndarray
     skipped: tuple
     fps: float | None = None
+    timestamps: np.ndarray | None = None
 
 
 def recording_fps(input_path: str | Path) -> float | None:
@@ -163,31 +323,31 @@ def recording_fps(input_path: str | Path) -> float | None:
     return float(fps)
 
 
-def read_recording(input_path: str | Path, intrinsics=None, progress=None) -> Recording:
-    """A recording folder or one depth PNG (`list_frames`) -> its frames in memory. A frame that cannot
-    be read (not a 16-bit PNG, a mask of another size, a size the intrinsics do not have) is skipped
-    with its reason; the sequence goes on."""
-    cam, files = list_frames(input_path, intrinsics)
-    fps = recording_fps(input_path)
-    frames, depths, masks, has_mask, skipped = [], [], [], [], []
-    for n, f in enumerate(files):
-        try:
-            d = read_depth_mm(f.depth)
-            if d.shape != (cam.height, cam.width):
-                raise InputError(f"image is {d.shape[1]}x{d.shape[0]} but the intrinsics say {cam.width}x{cam.height}")
-            m = read_mask_png(f.mask, d.shape) if f.mask else None
-        except InputError as e:
-            skipped.append((f.frame, str(e)))
-        else:
-            frames.append(f.frame)
-            depths.append(d)
-            masks.append(np.zeros(d.shape, bool) if m is None else m)
-            has_mask.append(m is not None)
+def read_recording(input_path: str | Path, intrinsics=None, progress=None, *, depth_scale: float | None = None,
+                   camera: str | None = None) -> Recording:
+    """A recording (`open_recording`: folder, depth file, .mkv, .bag) -> all its frames in memory. A frame
+    that cannot be read (not a 16-bit image, a mask of another size, a size the intrinsics do not have,
+    a corrupt file) is skipped with its reason; the sequence goes on. progress(done, total) after each
+    frame (total: the frames so far where the length is unknown)."""
+    src = open_recording(input_path, intrinsics, depth_scale, camera)
+    cam = src.cam
+    frames, depths, masks, has_mask, stamps = [], [], [], [], []
+    for f in src:
+        frames.append(f.frame)
+        depths.append(f.depth_mm)
+        masks.append(np.zeros(f.depth_mm.shape, bool) if f.mask is None else f.mask)
+        has_mask.append(f.mask is not None)
+        stamps.append(np.nan if f.timestamp is None else f.timestamp)
         if progress:
-            progress(n + 1, len(files))
+            done = len(frames) + len(src.skipped)
+            progress(done, src.length if src.length is not None else done)
+    if progress and src.length is not None and not frames:
+        progress(len(src.skipped), src.length)
     shape = (0, cam.height, cam.width)
+    ts = np.array(stamps, dtype=np.float64)
     return Recording(cam, np.array(frames, dtype=int), np.stack(depths) if depths else np.zeros(shape, np.uint16),
-                     np.stack(masks) if masks else np.zeros(shape, bool), np.array(has_mask, dtype=bool), tuple(skipped), fps)
+                     np.stack(masks) if masks else np.zeros(shape, bool), np.array(has_mask, dtype=bool),
+                     tuple(src.skipped), src.fps, ts if len(ts) and np.isfinite(ts).all() else None)
 
 
 # ---------------------------------------------------------------- writing
