@@ -7,7 +7,7 @@
 
 `predict` and `Prediction` live in `rgbddog.pipeline`; torch is imported on first use, not here.
 """
-__version__ = "0.1.0"
+from .version import __version__  # noqa: E402,F401
 __all__ = ["PredictConfig", "Prediction", "predict"]
 
 

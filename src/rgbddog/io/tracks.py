@@ -227,7 +227,7 @@ def nwb_file(frames, joints_m, score, fps: float, frame: str = "camera"):
     _need(("pynwb", "ndx_pose"), "NWB export")
     from ndx_pose import PoseEstimation, PoseEstimationSeries, Skeleton, Skeletons
     from pynwb import NWBFile
-    from .. import __version__
+    from ..version import __version__
     nwb = NWBFile(session_description="rgbddog predict: 3D joints of a dog from depth images",
                   identifier=str(uuid.uuid4()), session_start_time=datetime.datetime.now(datetime.timezone.utc))
     skeleton = Skeleton(name="dog", nodes=list(JOINT_NAMES), edges=np.array(edges(), dtype="uint8"))
