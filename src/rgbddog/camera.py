@@ -264,7 +264,7 @@ def _opencv_storage(path: Path, where: str) -> tuple[Intrinsics, Distortion | No
                          "(pip install opencv-python-headless)") from None
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
+    except (cv2.error, SystemError) as e:          # OpenCV raises SystemError on some malformed files
         raise InputError(f"{where}: OpenCV cannot parse it ({str(e).strip().splitlines()[-1][:120]})") from None
     try:
         def node(*names):
@@ -346,6 +346,8 @@ def load_camera_model(spec, image_size: tuple[int, int] | None = None) -> tuple[
     except UnicodeDecodeError:
         raise InputError(f"{where} is not a text file; camera files are {'; '.join(CAMERA_FORMATS)}") from None
     head = text.lstrip()
+    if not head:
+        raise InputError(f"{where} is empty; camera files are {'; '.join(CAMERA_FORMATS)}")
     if head.startswith(("{", "[")):
         try:
             d = json.loads(text)

@@ -498,21 +498,38 @@ def prior_samples(prior_path, dog_spec, count, seed, out):
 
 
 def main(argv=None):
-    """Entry point: click, with our input errors as one line and exit code 2."""
+    """Entry point: click, with our input errors (InputError, OSError) as one line and exit code 2; any other
+    exception is a bug: one line asking for a report, exit code 1 (RGBDDOG_DEBUG=1 shows the traceback);
+    Ctrl-C: "aborted", exit code 130."""
+    def one_line(e) -> str:
+        return " ".join(str(e).split())
+
     try:
-        cli.main(args=argv, prog_name="rgbddog", standalone_mode=False)
-    except click.exceptions.Abort:
+        try:
+            cli.main(args=argv, prog_name="rgbddog", standalone_mode=False)
+        except click.exceptions.Abort as e:
+            if isinstance(e.__cause__, EOFError):    # click turns EOFError into Abort; we never prompt,
+                raise e.__cause__ from None          # so it came from reading a file: not a Ctrl-C
+            raise
+    except (click.exceptions.Abort, KeyboardInterrupt):
         click.echo("aborted", err=True)
         sys.exit(130)
     except click.ClickException as e:       # bad options: click's own message
         e.show()
         sys.exit(2 if isinstance(e, click.UsageError) else e.exit_code)
     except InputError as e:
-        click.echo(f"error: {e}", err=True)
+        click.echo(f"error: {one_line(e)}", err=True)
         sys.exit(2)
     except OSError as e:                      # cannot read or write a path the user gave
-        click.echo(f"error: {e.strerror or e} ({e.filename}); check the path and its permissions", err=True)
+        where = f" ({e.filename})" if e.filename else ""
+        click.echo(f"error: {one_line(e.strerror or e)}{where}; check the path and its permissions", err=True)
         sys.exit(2)
+    except Exception as e:                    # noqa: BLE001 - a bug: one line, the traceback on request
+        if os.environ.get("RGBDDOG_DEBUG", "") not in ("", "0"):
+            raise
+        click.echo(f"error: internal error ({type(e).__name__}: {one_line(e)}); please report it with the command; "
+                   "RGBDDOG_DEBUG=1 shows the traceback", err=True)
+        sys.exit(1)
 
 
 if __name__ == "__main__":

@@ -213,18 +213,21 @@ def _read_spec(spec: str, nested: bool = False) -> "DogParams | EstimatedShape":
     path = Path(spec)
     if not (spec.endswith(".json") or path.is_file()):
         return preset(spec)
+    if path.is_dir():
+        raise ParamsError(f"params file '{spec}' is a folder; give a preset name or a JSON file")
     if not path.is_file():
         raise ParamsError(f"params file '{spec}' not found; give a preset name or an existing JSON file")
     try:
         d = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ParamsError(f"params file '{spec}' is not valid JSON ({e}); write it with 'rgbddog dog random'")
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        why = "empty" if not path.stat().st_size else f"not valid JSON ({str(e)[:100]})"
+        raise ParamsError(f"params file '{spec}' is {why}; write it with 'rgbddog dog random'") from None
     if isinstance(d, dict) and any(k in d for k in SHAPE_FILE_KEYS):
         return _shape_file(d, spec, nested)
     try:
         return params_from_dict(d)
-    except TypeError as e:
-        raise ParamsError(f"params file '{spec}': {e}")
+    except (TypeError, ParamsError) as e:
+        raise ParamsError(f"params file '{spec}': {e}") from None
 
 
 def read_dog_spec(spec: str) -> "DogParams | EstimatedShape":

@@ -113,20 +113,47 @@ class ShapeModel:
 
     @staticmethod
     def load(path: str | Path) -> "ShapeModel":
+        """A model saved by `save`; a missing, empty, truncated or foreign file, wrong shapes or dtypes,
+        NaN/inf or a file that needs pickle -> a one-line ShapeModelError naming the file and the fix."""
+        from ..npz import array, read_npz
         path = Path(path)
-        if not path.is_file():
-            raise ShapeModelError(f"shape model '{path}' not found; build one with 'rgbddog shape-model build --out FILE'")
+        fix = ("build one with 'rgbddog shape-model build --out FILE' (or unset RGBDDOG_SHAPE_MODEL for the "
+               "shipped model)")
         try:
-            with np.load(path, allow_pickle=False) as d:
+            d = read_npz(path, "shape model", fix)
+        except InputError as e:
+            raise ShapeModelError(str(e)) from None
+        where = f"shape model '{path}'"
+        try:
+            if "meta" not in d or d["meta"].dtype.kind != "U" or d["meta"].ndim != 0:
+                raise ShapeModelError(f"'{path}' is not an {FORMAT} file (no 'meta' text)")
+            try:
                 meta = json.loads(str(d["meta"]))
-                if meta.get("format") != FORMAT:
-                    raise ShapeModelError(f"'{path}' is not an {FORMAT} file")
-                return ShapeModel(d["mean"], d["components"], d["stddevs"], d["block_scales"],
-                                  d["faces"], d["weights"], tuple(meta["dog_names"]))
-        except (OSError, ValueError, KeyError) as e:
-            if isinstance(e, ShapeModelError):
-                raise
-            raise ShapeModelError(f"cannot read shape model '{path}': {e}") from None
+            except ValueError:
+                meta = None
+            if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+                raise ShapeModelError(f"'{path}' is not an {FORMAT} file")
+            names = meta.get("dog_names")
+            if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+                raise ShapeModelError(f"{where}: its 'meta' has no list of dog_names")
+            weights = array(d, "weights", where, (None, NUM_JOINTS))
+            V = len(weights)
+            if V < 4 or meta.get("num_vertices", V) != V:
+                raise ShapeModelError(f"{where}: {V} vertices in 'weights', meta says {meta.get('num_vertices')}")
+            D = 3 * V + 6 * NUM_JOINTS
+            mean = array(d, "mean", where, (D,))
+            components = array(d, "components", where, (None, D))
+            K = len(components)
+            stddevs = array(d, "stddevs", where, (K,))
+            block_scales = array(d, "block_scales", where, (3,))
+            faces = array(d, "faces", where, (None, 3), kind="int")
+            if K < 1 or not (stddevs > 0).all() or not (block_scales > 0).all():
+                raise ShapeModelError(f"{where}: needs at least one component and stddevs, block_scales > 0")
+            if len(faces) < 1 or faces.min() < 0 or faces.max() >= V:
+                raise ShapeModelError(f"{where}: 'faces' index vertices outside 0..{V - 1}")
+        except InputError as e:
+            raise ShapeModelError(f"{e}; {fix}") from None
+        return ShapeModel(mean, components, stddevs, block_scales, faces, weights, tuple(names))
 
 
 def build_shape_model(dogs: list[Dog]) -> ShapeModel:

@@ -18,6 +18,7 @@ Our choices, stated because BVH leaves them open:
 """
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,11 @@ from ..body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TRANS
 
 class BvhError(InputError):
     """A BVH file that cannot be read as a dog skeleton."""
+
+
+_CHANNEL_NAMES = {f"{a}{k}" for a in "XYZ" for k in ("position", "rotation")}
+_MIN_FRAME_TIME, _MAX_FRAME_TIME = 1e-4, 10.0      # seconds per frame: 10 kHz .. one frame per 10 s
+_MAX_VALUE = 1e6                                  # |channel value| (file units, degrees): beyond is corruption
 
 
 @dataclass(frozen=True)
@@ -78,12 +84,18 @@ def parse_bvh(text: str, scale: float = 1.0) -> tuple[list[BvhJoint], np.ndarray
                 i += 1
                 name, parent = pending
                 expect("OFFSET")
-                off = np.array([float(t) for t in tokens[i:i + 3]]) * scale
+                off = np.array([float(t) for t in tokens[i:i + 3]])
+                if len(off) != 3 or not (np.isfinite(off).all() and np.abs(off).max() < _MAX_VALUE):
+                    raise BvhError(f"joint '{name}' has a bad OFFSET {' '.join(tokens[i:i + 3])} (expected 3 finite numbers)")
+                off = off * scale
                 i += 3
                 channels: tuple[str, ...] = ()
                 if tokens[i] == "CHANNELS":
                     k = int(tokens[i + 1])
                     channels = tuple(tokens[i + 2:i + 2 + k])
+                    if not 0 <= k <= 6 or len(channels) != k or not all(c in _CHANNEL_NAMES for c in channels):
+                        raise BvhError(f"joint '{name}': 'CHANNELS {tokens[i + 1]}' must be followed by that many "
+                                       f"(at most 6) of Xposition ... Zrotation, got {' '.join(channels[:6])}")
                     i += 2 + k
                 joints.append(BvhJoint(name, parent, off, channels))
                 stack.append(len(joints) - 1)
@@ -105,9 +117,21 @@ def parse_bvh(text: str, scale: float = 1.0) -> tuple[list[BvhJoint], np.ndarray
     if stack:
         raise BvhError("BVH: unbalanced braces in HIERARCHY")
     n_ch = sum(len(j.channels) for j in joints)
-    if frames < 1 or values.size != frames * n_ch:
-        raise BvhError(f"BVH: MOTION has {values.size} values, expected {frames} frames x {n_ch} channels")
-    return joints, values.reshape(frames, n_ch), frame_time
+    if frames < 1:
+        raise BvhError(f"BVH: 'Frames: {frames}': a motion needs at least 1 frame (frame 0: the neutral pose)")
+    if values.size != frames * n_ch:
+        raise BvhError(f"BVH: MOTION has {values.size} values, expected {frames} frames x {n_ch} channels "
+                       "(the file is truncated, or 'Frames:' or a CHANNELS line is wrong)")
+    if not (math.isfinite(frame_time) and _MIN_FRAME_TIME <= frame_time <= _MAX_FRAME_TIME):
+        raise BvhError(f"BVH: 'Frame Time: {frame_time}' is absurd; it is seconds per frame, between "
+                       f"{_MIN_FRAME_TIME} and {_MAX_FRAME_TIME:g} (0.0333333 for 30 fps)")
+    values = values.reshape(frames, n_ch)
+    bad = ~np.isfinite(values) | (np.abs(values) >= _MAX_VALUE)
+    if bad.any():
+        f, c = np.argwhere(bad)[0]
+        raise BvhError(f"BVH: MOTION frame {f} channel {c} is {values[f, c]} (NaN, inf or above {_MAX_VALUE:g}): "
+                       "the file is corrupt; re-export it")
+    return joints, values, frame_time
 
 
 def _local_transforms(joints: list[BvhJoint], values: np.ndarray, scale: float):
@@ -152,21 +176,32 @@ def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> Motion:
     path = Path(path)
     try:
         text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise BvhError(f"cannot read BVH file '{path}': {e}") from None
-    joints, values, frame_time = parse_bvh(text, scale)
+    except UnicodeDecodeError:
+        raise BvhError(f"BVH '{path}' is not a text file, so not a BVH; give a .bvh motion file") from None
+    except OSError as e:
+        raise BvhError(f"cannot read BVH file '{path}': {e.strerror or e}; check the path") from None
+    try:
+        joints, values, frame_time = parse_bvh(text, scale)
+    except BvhError as e:
+        raise BvhError(f"BVH '{path}': {str(e).removeprefix('BVH: ')}") from None
     names = [j.name for j in joints]
     missing = [n for n in JOINT_NAMES if n not in names]
     extra = [n for n in names if n not in JOINT_INDEX]
-    if missing or extra:
-        raise BvhError(f"BVH '{path}' is not the 43-joint dog skeleton: missing {missing[:5]}, extra {extra[:5]}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if missing or extra or twice:
+        raise BvhError(f"BVH '{path}' is not the 43-joint dog skeleton: missing {missing[:5]}, extra {extra[:5]}"
+                       f"{f', twice {twice[:5]}' if twice else ''}; write one with 'rgbddog motion generate' or "
+                       "'rgbddog motion import'")
     for jt in joints:
         want = PARENTS[JOINT_INDEX[jt.name]]
         got = -1 if jt.parent < 0 else JOINT_INDEX[joints[jt.parent].name]
         if want != got:
             raise BvhError(f"BVH '{path}': joint '{jt.name}' has parent "
                            f"'{joints[jt.parent].name if jt.parent >= 0 else None}', expected '{JOINT_NAMES[want] if want >= 0 else None}'")
-    rots, trans = _local_transforms(joints, values, scale)
+    try:
+        rots, trans = _local_transforms(joints, values, scale)
+    except BvhError as e:
+        raise BvhError(f"BVH '{path}': {str(e).removeprefix('BVH: ')}") from None
     F = len(values)
     offsets = np.zeros((NUM_JOINTS, 3))
     R = np.zeros((F, NUM_JOINTS, 3, 3))

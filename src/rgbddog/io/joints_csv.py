@@ -56,7 +56,11 @@ def read_table(path: Path, prefix: list[str], fields: tuple[str, ...]) -> dict[s
     path = Path(path)
     if not path.is_file():
         raise InputError(f"'{path}' not found")
-    lines = path.read_text().splitlines()
+    try:
+        lines = path.read_text().splitlines()
+    except UnicodeDecodeError:
+        raise InputError(f"'{path}' is not a text file, so not a CSV rgbddog wrote; give the file from "
+                         "'rgbddog predict' or 'rgbddog render'") from None
     want = header(prefix, fields)
     cols = lines[0].split(",") if lines else []
     if cols[:len(want)] != want:

@@ -59,6 +59,8 @@ class MocapError(InputError):
 def load_joint_positions(path: str | Path) -> np.ndarray:
     """Read a 27-joint position file -> (F, 27, 3) metres; checks every line."""
     path = Path(path)
+    if path.is_dir():
+        raise MocapError(f"motion file '{path}' is a folder; give the joint-position text file")
     if not path.is_file():
         raise MocapError(f"motion file '{path}' not found")
     try:
@@ -82,7 +84,24 @@ def load_joint_positions(path: str | Path) -> np.ndarray:
         rows.append(vals)
     if len(rows) < 2:
         raise MocapError(f"motion file '{path}' has {len(rows)} frame(s); need at least 2")
-    return np.asarray(rows).reshape(-1, 27, 3)
+    positions = np.asarray(rows).reshape(-1, 27, 3)
+    _check_capture(positions, path)
+    return positions
+
+
+def _check_capture(positions: np.ndarray, path) -> None:
+    """A capture whose skeleton retargeting can use: every mapped bone of nonzero length (an all-zero or
+    constant file has none) and a dog-sized skeleton in metres."""
+    pairs = _segments()
+    lengths = np.median([np.linalg.norm(positions[:, a] - positions[:, b], axis=1) for a, b in pairs], axis=1)
+    short = [f"{MOCAP_JOINTS[a]}-{MOCAP_JOINTS[b]}" for (a, b), n in zip(pairs, lengths) if not n > 1e-3]
+    if short:
+        raise MocapError(f"motion file '{path}': joints coincide (bone(s) {', '.join(short[:3])} shorter than 1 mm; "
+                         "an all-zero or constant file?); expected 27 joint positions (x, y, z) per line")
+    size = float(np.median(np.ptp(positions, axis=1).max(axis=1)))
+    if not 0.05 <= size <= 5.0:
+        raise MocapError(f"motion file '{path}': the dog is {size:.3g} units across; positions must be metres "
+                         "(convert centimetres or millimetres)")
 
 
 def smooth_positions(positions: np.ndarray, fps: float = MOCAP_FPS, cutoff_hz: float = 8.0) -> np.ndarray:

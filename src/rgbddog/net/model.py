@@ -146,24 +146,81 @@ def save_model(model: StackedHourglass, path: str | Path, card: dict | None = No
     tmp.replace(path)
 
 
+def _checked_config(cfg: dict) -> HourglassConfig:
+    """The architecture a weights file names, within sane bounds (a corrupt config must not build a
+    100 GB model)."""
+    if not isinstance(cfg, dict):
+        raise ValueError("its config is not a JSON object")
+    c = HourglassConfig(**cfg)
+    ints = dict(stacks=(1, 8), features=(4, 1024), depth=(1, 6), input_size=(16, 1024))
+    for name, (lo, hi) in ints.items():
+        v = getattr(c, name)
+        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+            raise ValueError(f"config {name}={v!r} is outside {lo}..{hi}")
+    if c.features % 4 or c.input_size % 2 ** (c.depth + 2) or c.out_maps != 3 * 43 or \
+            c.depth_coding not in ("paper", "relative") or not 0 < float(c.offset_range_mm) < 1e6:
+        raise ValueError(f"config {cfg} is not a valid rgbddog architecture")
+    return c
+
+
+def _head(path: Path) -> bytes:
+    with open(path, "rb") as f:
+        return f.read(2)
+
+
 def load_model(path: str | Path, device: str = "cpu") -> StackedHourglass:
-    """A model saved by `save_model` (safetensors) or a training checkpoint (torch, loaded weights-only)."""
+    """A model saved by `save_model` (safetensors) or a training checkpoint (torch, loaded weights-only).
+    A missing, empty, truncated or foreign file, weights of another architecture or NaN/inf weights ->
+    a one-line InputError naming the file and the fix."""
     path = Path(path)
+    fix = "re-download it, or point --model (or RGBDDOG_MODEL) at another file"
+    if path.is_dir():
+        raise InputError(f"model file '{path}' is a folder; give the .safetensors file (or a ckpt.pt) inside it")
     if not path.is_file():
         raise InputError(f"model file '{path}' not found")
+    if path.stat().st_size == 0:
+        raise InputError(f"model file '{path}' is empty (0 bytes: an interrupted copy or download?); {fix}")
     try:
         if path.suffix == ".safetensors":
             from safetensors import safe_open
             with safe_open(str(path), framework="pt") as f:
                 meta = f.metadata() or {}
                 state = {k: f.get_tensor(k) for k in f.keys()}
-            cfg = HourglassConfig(**json.loads(meta["config"]))
+            if "config" not in meta:
+                raise InputError(f"model file '{path}' has no rgbddog config in its metadata: not written by "
+                                 f"rgbddog (save_model or train); {fix}")
+            cfg = json.loads(meta["config"])
         else:
             ckpt = torch.load(path, map_location="cpu", weights_only=True)
-            state, cfg = ckpt["model"], HourglassConfig(**ckpt["model_config"])
-        model = StackedHourglass(cfg)
-        model.load_state_dict(state)
+            if not isinstance(ckpt, dict) or "model" not in ckpt or "model_config" not in ckpt:
+                raise InputError(f"model file '{path}' is not an rgbddog training checkpoint (no 'model' and "
+                                 f"'model_config'); {fix}")
+            state, cfg = ckpt["model"], ckpt["model_config"]
+        cfg = _checked_config(cfg)
+    except InputError:
+        raise
     except Exception as e:  # noqa: BLE001 - any failure here means the file is not a usable model
-        raise InputError(f"model file '{path}' is corrupt or not an rgbddog model ({type(e).__name__}); "
-                         "re-download it or point --model at another file") from None
+        if type(e).__name__ == "UnpicklingError" and "eights only" in str(e) and \
+                _head(path) in (b"PK", b"\x80\x02"):
+            raise InputError(f"model file '{path}' holds Python objects besides weights; rgbddog loads checkpoints "
+                             f"weights-only (a pickle can run code): not an rgbddog checkpoint; {fix}") from None
+        raise InputError(f"model file '{path}' is corrupt or truncated, or not an rgbddog model "
+                         f"({type(e).__name__}: {str(e)[:120]}); {fix}") from None
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise InputError(f"model file '{path}' holds no weight tensors; {fix}")
+    bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:
+        raise InputError(f"model file '{path}': model weights contain NaN/inf ({len(bad)} tensor(s), e.g. "
+                         f"'{bad[0]}'): the file is corrupt or training diverged; {fix}")
+    model = StackedHourglass(cfg)
+    want = model.state_dict()
+    missing, extra = sorted(set(want) - set(state)), sorted(set(state) - set(want))
+    shapes = [k for k in set(want) & set(state) if tuple(want[k].shape) != tuple(state[k].shape)]
+    if missing or extra or shapes:
+        what = "; ".join(s for s in (f"missing {missing[:3]}" if missing else "",
+                                     f"unexpected {extra[:3]}" if extra else "",
+                                     f"other shapes for {sorted(shapes)[:3]}" if shapes else "") if s)
+        raise InputError(f"model file '{path}': its weights do not fit the architecture its config names "
+                         f"({what}): not an rgbddog model of this version; {fix}")
+    model.load_state_dict(state)
     return model.to(device).eval()

@@ -103,19 +103,38 @@ def save_prior(prior: PosePrior, path) -> None:
 
 
 def load_prior(path) -> PosePrior:
+    """A prior saved by `save_prior`; a missing, empty, truncated or foreign file, wrong shapes or dtypes,
+    NaN/inf or a file that needs pickle -> a one-line InputError naming the file and the fix."""
     from ..errors import InputError
+    from ..npz import array, read_npz
+    fix = ("give --prior (or RGBDDOG_PRIOR) a file written by 'rgbddog prior train', or leave both out for the "
+           "shipped prior")
+    d = read_npz(path, "pose prior", fix)
+    where = f"pose prior '{path}'"
     try:
-        with np.load(path, allow_pickle=False) as f:
-            d = {k: f[k] for k in f.files}
-        root, leaves = _tree(d["rows"], d["mean"], d["std"], d.get("dims", (LEAF_DIM, LEGS_DIM, ROOT_DIM)))
+        rows = array(d, "rows", where, (None, None))
+        n, dim = rows.shape
+        if n < 2 or dim != sum(len(c) for c in part_columns().values()):
+            raise InputError(f"{where}: 'rows' has shape {rows.shape}, expected (N >= 2, "
+                             f"{sum(len(c) for c in part_columns().values())})")
+        mean, std = array(d, "mean", where, (dim,)), array(d, "std", where, (dim,))
+        if not (std > 0).all():
+            raise InputError(f"{where}: 'std' has entries <= 0")
+        dims = (tuple(int(v) for v in array(d, "dims", where, (3,), kind="int")) if "dims" in d
+                else (LEAF_DIM, LEGS_DIM, ROOT_DIM))
+        if not all(1 <= q <= 16 for q in dims):
+            raise InputError(f"{where}: latent sizes 'dims' {dims} must be 1..16")
+        root, leaves = _tree(rows, mean, std, dims)
         model = HGPLVM(root)
         for node in model._walk(root):
-            for k in _PARAMS:
-                setattr(node, k, torch.from_numpy(d[f"{node.name}.{k}"]))
-            node.bc_len = float(d[f"{node.name}.bc_len"])
-    except (OSError, KeyError, ValueError) as e:
-        raise InputError(f"pose prior '{path}' is missing, corrupt or not an rgbddog prior ({e.__class__.__name__})") from None
-    return PosePrior(model, leaves, d["mean"], d["std"], d["rows"])
+            for k, shape in zip(_PARAMS, ((n, node.latent_dim), (), (), ())):
+                setattr(node, k, torch.from_numpy(array(d, f"{node.name}.{k}", where, shape).astype(np.float32)))
+            node.bc_len = float(array(d, f"{node.name}.bc_len", where, ()))
+            if not node.bc_len > 0:
+                raise InputError(f"{where}: '{node.name}.bc_len' must be > 0")
+    except InputError as e:
+        raise InputError(f"{e}; {fix}") from None
+    return PosePrior(model, leaves, mean, std, rows)
 
 
 def reconstruct_training(prior: PosePrior, from_leaves: bool = False) -> np.ndarray:
