@@ -374,6 +374,75 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, prior_path, meshes,
                f"{f' ({int(pred.flagged.sum())} flagged)' if pred.flagged.any() else ''}")
 
 
+@cli.command("segment")
+@click.argument("input_path", type=click.Path())
+@click.option("--out", "out_dir", **_OUT_DIR)
+@click.option("--intrinsics", default=None, help="Camera file or sensor name (default: the recording's own).")
+@click.option("--method", type=click.Choice(["auto", "continuity", "background", "floor"]), default="auto",
+              show_default=True, help="auto: background model + continuity when a background can be built, else "
+              "continuity; continuity: large planes removed, depth-continuous pieces scored by dog-likeness; "
+              "background: nearer than the scene's background depth; floor: the older floor-plane rule.")
+@click.option("--background", "background_dir", type=click.Path(), default=None,
+              help="A recording of the empty scene (same camera): its median depth is the background.")
+@click.option("--overwrite", is_flag=True, help="Replace an earlier rgbddog output in --out.")
+def segment_cmd(input_path, out_dir, intrinsics, method, background_dir, overwrite):
+    """Find the dog in each depth frame: DIR/mask/NNNNNN.png (255 = dog), DIR/summary.json (method, frames,
+    found, skipped, per-frame area) and DIR/skipped.csv (frame, reason). See docs/segmentation.md."""
+    import csv
+    import io
+    import json
+    import numpy as np
+    from .files import atomic_write, atomic_write_text, output_folder
+    from .io.recording import depth_metres, mask_png, open_recording
+    from .segment import segment_frames
+    if background_dir is not None and method not in ("auto", "background"):
+        raise InputError(f"--background is used by --method auto or background, not {method}")
+    src = open_recording(input_path, intrinsics)
+    background = None
+    if background_dir is not None:
+        bg_src = open_recording(background_dir, intrinsics)
+        if (bg_src.cam.width, bg_src.cam.height) != (src.cam.width, src.cam.height):
+            raise InputError(f"--background frames are {bg_src.cam.width}x{bg_src.cam.height} but INPUT's are "
+                             f"{src.cam.width}x{src.cam.height}")
+        from .segment.segmenter import spread_sample
+        background = np.array(spread_sample((depth_metres(f.depth_mm) for f in bg_src), length=bg_src.length))
+        if len(background) == 0:
+            raise InputError(f"--background '{background_dir}': no readable depth frames")
+    folder = output_folder(out_dir, overwrite, {"input": str(input_path), "method": method},
+                           ("mask", "summary.json", "skipped.csv"))
+    with folder as tmp, _Progress() as p:
+        seg, results = segment_frames(src, src.cam, method, background, progress=p.bar("segmenting"))
+        area, skipped, n = {}, [], 0
+        for frame, m, reason in results:
+            n += 1
+            atomic_write(tmp / "mask" / f"{frame:06d}.png", lambda fh, m=m: fh.write(mask_png(m)))
+            area[str(frame)] = int(m.sum())
+            if reason:
+                skipped.append((frame, reason))
+        skipped += [(fr, r) for fr, r in src.skipped]
+        p.close()
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["frame", "reason"])
+        w.writerows(sorted(skipped))
+        atomic_write_text(tmp / "skipped.csv", buf.getvalue())
+        summary = {"method": method, "resolved": seg.resolved, "background": background_dir, "frames": n,
+                   "found": n - sum(1 for fr, _ in skipped if str(fr) in area), "skipped": len(skipped),
+                   "area_px": area}
+        atomic_write_text(tmp / "summary.json", json.dumps(summary, indent=1) + "\n")
+        folder.info["resolved"] = seg.resolved
+    _echo_some([f"no dog in frame {fr}: {r}" for fr, r in sorted(skipped)], "skipped.csv")
+    click.echo(f"wrote {out_dir}/mask/ for {n} frames ({summary['found']} with the dog; method {seg.resolved})")
+
+
+def _echo_some(lines: list[str], where: str, most: int = 5) -> None:
+    """The first `most` lines on stderr, then how many more there are in `where`."""
+    for line in lines[:most]:
+        click.echo(line, err=True)
+    if len(lines) > most:
+        click.echo(f"... and {len(lines) - most} more in {where}", err=True)
+
+
 @cli.command("evaluate")
 @click.option("--pred", "pred_dir", type=click.Path(file_okay=False), required=True, help="Folder written by predict.")
 @click.option("--gt", "gt_path", type=click.Path(dir_okay=False), required=True, help="gt.csv (rgbddog render).")

@@ -33,15 +33,19 @@ def floor_mesh(centre_xz, half_size: float = 6.0, cells: int = 8) -> tuple[np.nd
 
 
 def render_depth(dog_vertices: np.ndarray, dog_faces: np.ndarray, cam: Intrinsics, R: np.ndarray, t: np.ndarray,
-                 props=(), floor: bool = True, structured_light: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                 props=(), floor: bool = True, structured_light: bool = False,
+                 extra=()) -> tuple[np.ndarray, np.ndarray]:
     """World-frame dog mesh -> (depth (H, W) metres, 0 = no reading; dog mask (H, W) bool).
     structured_light: the depth as a structured-light sensor measures it (render.structured_light);
-    the mask stays the exact silhouette."""
+    the mask stays the exact silhouette. extra: more world-frame meshes [(vertices, faces)] seen in the
+    depth as props (walls, furniture, people: render.clutter); the mask is the dog pixels they leave visible."""
     parts = [(dog_vertices, dog_faces, DOG)]
     if floor:
         parts.append((*floor_mesh(dog_vertices[:, [0, 2]].mean(0)), FLOOR))
     for box in props:
         parts.append((*box_mesh(box.centre, box.size), PROP))
+    for v, f in extra:
+        parts.append((np.asarray(v, float), np.asarray(f), PROP))
     verts, faces, labels, offset = [], [], [], 0
     for v, f, lab in parts:
         verts.append(v)

@@ -1,0 +1,114 @@
+"""Segmentation on cluttered synthetic scenes (render.clutter): mask IoU per method per scene, and
+optionally the pose error with automatic against true masks.
+
+    .venv/bin/python benchmarks/bench_segment.py [--frames 30] [--scenes open,person] [--pose]
+
+Scenes (render.clutter.SCENES): walking dogs of six breeds with walls, a room corner, a fence, a chair
+and a box, a person walking past, a dog walking into and out of view; Kinect v2 noise. Each method
+gets the scene's frames in order, after `prepare` on the same frames (the background model).
+
+Columns: IoU against the true silhouette (the dog pixels visible in the depth, readings or not),
+median and worst over the frames showing the dog (a frame without the dog counts 1 when the mask is
+empty too); IoU on the pixels with a depth reading (what the pipeline uses); kept: frames whose mask
+overlaps the dog by IoU > 0.5 out of the frames that show it (>= 200 pixels); wrong: frames with a
+mask but no dog; ms per frame. --pose: PA-MPJPE (head units, all joints) of rgbddog.predict
+(refine none, the shipped network) with the auto masks against the true masks, frames both kept.
+"""
+import argparse
+import time
+
+import numpy as np
+
+from rgbddog.render.clutter import SCENE_NAMES, render_clutter
+from rgbddog.segment.segmenter import Segmenter, spread_sample
+
+METHODS = ("auto", "continuity", "background", "floor")
+MIN_DOG_PX = 200
+
+
+def iou(a, b):
+    u = (a | b).sum()
+    return 1.0 if u == 0 else float((a & b).sum() / u)
+
+
+def run_method(scene, method):
+    seg = Segmenter(scene["cam"], method).prepare(spread_sample(scene["depth"]))
+    t0 = time.perf_counter()
+    masks = [seg.mask(d)[0] for d in scene["depth"]]
+    ms = 1000 * (time.perf_counter() - t0) / len(masks)
+    return np.array(masks), ms, seg.resolved
+
+
+def score(masks, scene):
+    true, depth = scene["masks"], scene["depth"]
+    shows = true.sum((1, 2)) >= MIN_DOG_PX
+    ious = np.array([iou(m, t) for m, t in zip(masks, true)])
+    ious_read = np.array([iou(m & (d > 0), t & (d > 0)) for m, t, d in zip(masks, true, depth)])
+    none = ~true.any((1, 2))
+    wrong = int((none & masks.any((1, 2))).sum())
+    sel = shows | none
+    return dict(iou=float(np.median(ious[sel])), worst=float(ious[sel].min()),
+                iou_read=float(np.median(ious_read[sel])),
+                kept=int((ious[shows] > 0.5).sum()), shows=int(shows.sum()), wrong=wrong)
+
+
+def pa_mpjpe(scene, masks, use):
+    from rgbddog import predict
+    from rgbddog.eval.metrics import joint_errors_3d
+    pred = predict(scene["depth"].astype(np.float32), scene["cam"], masks=masks, refine="none")
+    frames = list(pred.frames)
+    pos = [frames.index(k) for k in use if k in frames]
+    kept = [k for k in use if k in frames]
+    if not kept:
+        return np.nan, kept
+    err = joint_errors_3d(pred.joints3d[pos], scene["joints"][kept])["pa"]
+    return float(err.mean()), kept
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=30, help="frames per scene (evenly spread over the walk)")
+    ap.add_argument("--scenes", default=",".join(SCENE_NAMES))
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--pose", action="store_true", help="also PA-MPJPE with auto vs true masks (slower)")
+    args = ap.parse_args()
+    t_all = time.time()
+    rows, pose_rows = [], []
+    for name in args.scenes.split(","):
+        t0 = time.time()
+        scene = render_clutter(name, frames=args.frames)
+        print(f"# {name}: {scene['spec'].note}; {scene['spec'].breed}, {len(scene['depth'])} frames, "
+              f"rendered in {time.time() - t0:.0f} s", flush=True)
+        auto_masks = None
+        for method in args.methods.split(","):
+            masks, ms, resolved = run_method(scene, method)
+            s = score(masks, scene)
+            rows.append((name, method, resolved, s, ms))
+            print(f"  {method:<11} ({resolved}) IoU {s['iou']:.3f} (worst {s['worst']:.3f}), on readings "
+                  f"{s['iou_read']:.3f}, kept {s['kept']}/{s['shows']}, wrong {s['wrong']}, {ms:.0f} ms/frame",
+                  flush=True)
+            if method == "auto":
+                auto_masks = masks
+        if args.pose and auto_masks is not None:
+            true = scene["masks"]
+            use = [k for k in range(len(true)) if true[k].sum() >= MIN_DOG_PX and auto_masks[k].any()]
+            e_true, kt = pa_mpjpe(scene, true, use)
+            e_auto, ka = pa_mpjpe(scene, auto_masks, kt)
+            e_true2, _ = pa_mpjpe(scene, true, ka) if ka != kt else (e_true, kt)
+            pose_rows.append((name, e_true2, e_auto, len(ka)))
+            print(f"  PA-MPJPE (head units): true masks {e_true2:.3f}, auto masks {e_auto:.3f} "
+                  f"({100 * (e_auto / e_true2 - 1):+.1f}%) over {len(ka)} frames", flush=True)
+    print("\n| scene | " + " | ".join(args.methods.split(",")) + " |")
+    print("|---|" + "---|" * len(args.methods.split(",")))
+    for name in args.scenes.split(","):
+        cells = [f"{s['iou']:.3f} ({s['kept']}/{s['shows']})" for n, _, _, s, _ in rows if n == name]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    if pose_rows:
+        print("\n| scene | PA-MPJPE true masks | auto masks | change | frames |\n|---|---|---|---|---|")
+        for name, et, ea, n in pose_rows:
+            print(f"| {name} | {et:.3f} | {ea:.3f} | {100 * (ea / et - 1):+.1f}% | {n} |")
+    print(f"\n{time.time() - t_all:.0f} s in all")
+
+
+if __name__ == "__main__":
+    main()
