@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml
 # shape, mesh alignment) and scored against the truth, the network alone beside the refined result.
 demo: $(STAMP)
 	$(BIN)/rgbddog render --dog corgi --motion samples/corgi_walk03.bvh --noise kinect_v2 --cam-pose 60,20,2.5 --out out/demo/recording
-	$(BIN)/rgbddog predict out/demo/recording --out out/demo/prediction --video overlay.gif
+	$(BIN)/rgbddog predict out/demo/recording --out out/demo/prediction --video overlay.gif --overwrite
 	$(BIN)/rgbddog evaluate --pred out/demo/prediction --gt out/demo/recording/gt.csv --name corgi
 	$(BIN)/rgbddog dog gallery --out out/gallery.png
 	@echo "demo: in out/demo/prediction/: joints3d.csv (refined; camera frame, metres), joints3d_network.csv, skeleton.bvh, animation.glb, meshes/*.obj, overlays/, contact_sheet.png, overlay.gif, metrics.json; breed gallery in out/gallery.png"

@@ -17,6 +17,9 @@ variant refines its joints:
   prior+mesh:t   the same with the temporal term (rgbddog predict's default)
   prior+mesh:mutual  mutual matches only (Method 5)
 Options combine with '+': prior+mesh:t+known. --speed also times warm-started frames alone.
+Each variant without 'known' is also scored as `rgbddog predict` outputs it ('+blend': the guard and
+the blend with the network's joints, refine.sequence.combine_with_network), with the number of sequences
+it makes more than 5% worse than the network.
 Prints the tables, ms/frame of each variant, and the relative change of PA-MPJPE against the network.
 """
 import argparse
@@ -43,6 +46,7 @@ from rgbddog.prior.pose_prior import load_prior  # noqa: E402
 from rgbddog.refine.config import FitConfig  # noqa: E402
 from rgbddog.refine.fit import PriorFitter, bad_frames  # noqa: E402
 from rgbddog.refine.mesh_align import depth_cloud  # noqa: E402
+from rgbddog.refine.sequence import combine_with_network  # noqa: E402
 from rgbddog.refine.shape import SHAPE_COEFFS, estimate_dog  # noqa: E402
 
 VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "prior:noswap", "prior+mesh",
@@ -100,6 +104,7 @@ def main():
                           mesh_mutual="mutual" in opts, leg_swap_check="noswap" not in opts,
                           bone_weights="now2" not in opts)
             out = np.full_like(cam_pred, np.nan)
+            combined = np.full_like(cam_pred, np.nan)          # what predict outputs: guard + blend
             flagged = np.zeros(len(gt), bool)
             t0 = time.perf_counter()
             for sq in np.unique(seq):
@@ -114,6 +119,7 @@ def main():
                     clouds = [depth_cloud(arrays["depth"][i] / 1000.0, mask[i], fr, crop=arrays["crop"][i]) for i in idx]
                 res = PriorFitter(prior, dog, cfg).fit(cam_pred[idx], uv_pred[idx], fr, clouds=clouds)
                 out[idx] = res.joints_cam
+                combined[idx] = combine_with_network(res, cam_pred[idx], dog)[0]
                 flagged[idx] = res.flagged
             ms = 1000 * (time.perf_counter() - t0) / len(gt)
             ok = ~flagged
@@ -123,6 +129,15 @@ def main():
             summary.append(f"{var + tag:24s} {ms:7.1f} ms/frame  PA-MPJPE All {t['PA-MPJPE']['All']:.3f} "
                            f"({change:+.1f}% vs network)  flagged {flagged.sum()}")
             print(summary[-1], flush=True)
+            if "known" not in opts:
+                t = metrics_3d(combined[ok], gt[ok])
+                rows.append(("all test", var + "+blend" + tag, t))
+                per_seq = [metrics_3d(combined[seq == sq], gt[seq == sq])["PA-MPJPE"]["All"]
+                           / metrics_3d(cam_pred[seq == sq], gt[seq == sq])["PA-MPJPE"]["All"] - 1 for sq in np.unique(seq)]
+                summary.append(f"{var + '+blend' + tag:24s}             PA-MPJPE All {t['PA-MPJPE']['All']:.3f} "
+                               f"PA-PCK 3D {t['PA-PCK3D']['All']:.3f}; sequences > 5% worse than the network: "
+                               f"{sum(w > 0.05 for w in per_seq)} of {len(per_seq)} (worst {100 * max(per_seq):+.1f}%)")
+                print(summary[-1], flush=True)
     print(format_table(rows))
     print("\n".join(summary))
     if args.speed:

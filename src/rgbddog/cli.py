@@ -333,7 +333,12 @@ def train_cmd(**options):
 @cli.command("predict", params=_config_options(PredictConfig))
 @click.argument("input_path", type=click.Path())
 @click.option("--out", "out_dir", **_OUT_DIR)
-@click.option("--intrinsics", default=None, help="Camera JSON or sensor name (default: INPUT/intrinsics.json).")
+@click.option("--intrinsics", default=None, help="Camera file (rgbddog or Open3D JSON, ROS or OpenCV YAML/XML, Azure "
+              "calibration.json) or sensor name (default: the recording's own, e.g. INPUT/intrinsics.json).")
+@click.option("--depth-scale", type=float, default=None, help="Metres per depth unit in the files (default: the "
+              "format's; 0.001 = millimetres, 0.0001 for a RealSense D405).")
+@click.option("--camera", default=None, help="Read only the files whose name starts with this prefix (several cameras "
+              "in one folder), or the .bag depth topic containing it.")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
               help="Weights (.safetensors or a training ckpt.pt); default: the shipped CPU model.")
 @click.option("--prior", "prior_path", type=click.Path(dir_okay=False), default=None, help="Pose prior npz (default: shipped).")
@@ -342,16 +347,17 @@ def train_cmd(**options):
 @click.option("--video", default=None, help="Also write the overlays as a video: a .mp4 (needs rgbddog[video]) or .gif "
               "file name, relative to --out; frames at --fps.")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier rgbddog output in --out (whole: none of its files stay).")
-def predict_cmd(input_path, out_dir, intrinsics, model_path, prior_path, meshes, overlays, video, overwrite, **options):
+def predict_cmd(input_path, out_dir, intrinsics, depth_scale, camera, model_path, prior_path, meshes, overlays, video,
+                overwrite, **options):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
     with --refine also the fitted skeleton.bvh and the animated dog animation.glb (in the floor frame,
     frame.json), meshes/ and shape.json.
 
-    INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json) or one
-    16-bit depth PNG with --intrinsics. Without masks the dog is found from the depth (floor removal).
+    INPUT is a folder as 'rgbddog render' writes (depth/, optional mask/, intrinsics.json), a folder of
+    16-bit PNG/TIFF/NPY depth files, one such file with --intrinsics, an Azure Kinect .mkv or a RealSense
+    .bag (docs/recordings.md). Without masks the dog is found from the depth (floor removal).
     The output folder appears whole when the run ends, with rgbddog.json (what ran), or not at all.
     The options below --intrinsics are rgbddog.PredictConfig's fields."""
-    import numpy as np
     from .files import output_folder
     from .pipeline import predict
     from .pipeline.run import OUTPUT_NAMES
@@ -361,14 +367,16 @@ def predict_cmd(input_path, out_dir, intrinsics, model_path, prior_path, meshes,
         check_video_path(video)
     folder = output_folder(out_dir, overwrite, {"input": str(input_path)}, OUTPUT_NAMES)   # --out checked now
     with folder as tmp, _Progress() as p:
-        pred = predict(input_path, intrinsics, model=model_path, prior=prior_path, progress=p.update, **options)
+        pred = predict(input_path, intrinsics, depth_scale=depth_scale, camera=camera, model=model_path,
+                       prior=prior_path, progress=p.update, **options)
         p.close()
         folder.info |= pred.provenance()
         written = [w for w in pred.write(tmp, meshes=meshes, overlays=overlays, video=video) if w != "skipped.csv"]
-    for fr, r in zip(pred.frames[pred.flagged], np.asarray(pred.flag_reasons)[pred.flagged]):
-        click.echo(f"frame {fr}: flagged: {r}", err=True)
-    for fr, r in pred.skipped:
-        click.echo(f"skipped frame {fr}: {r}", err=True)
+    flagged = [(fr, r) for fr, f, r in zip(pred.frames, pred.flagged, pred.flag_reasons) if f]
+    _echo_some([f"frame {fr}: flagged: {r}" for fr, r in flagged], "flagged.csv")
+    _echo_some([f"skipped frame {fr}: {r}" for fr, r in pred.skipped], "skipped.csv")
+    for note in pred.notes:
+        click.echo(f"note: {note}", err=True)
     click.echo(f"wrote {out_dir}/{', '.join(written)} for {len(pred.frames)} frames"
                f"{f' ({len(pred.skipped)} skipped, see skipped.csv)' if pred.skipped else ''}"
                f"{f' ({int(pred.flagged.sum())} flagged)' if pred.flagged.any() else ''}")

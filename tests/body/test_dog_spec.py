@@ -28,7 +28,7 @@ def test_an_estimated_shape_json_rebuilds_the_same_dog(tmp_path):
     again, c2 = dog_from_spec(spec)
     assert np.abs(again.bone_lengths - dog.bone_lengths).max() < 1e-6 and np.array_equal(c2, coeffs)
     assert np.abs(again.vertices_common - dog.vertices_common).max() < 1e-9
-    chosen, c3 = choose_dog(spec, joints, shape_model_path())            # what predict --shape runs
+    chosen, c3, _ = choose_dog(spec, joints, shape_model_path())         # what predict --shape runs
     assert np.abs(chosen.bone_lengths - dog.bone_lengths).max() < 1e-6 and np.array_equal(c3, coeffs)
     with pytest.raises(ParamsError, match="estimated dog"):           # no DogParams for it
         load_params(spec)

@@ -27,7 +27,7 @@ def test_shipped_model_accuracy(recording, tmp_path, capsys):
     run_ok(["predict", str(recording), "--out", str(pred), "--refine", "none", "--video", "overlay.mp4"], capsys)
     assert (pred / "overlay.mp4").stat().st_size > 1000 and not list(pred.glob(".*tmp*"))
     header = (pred / "joints3d.csv").read_text().splitlines()[0].split(",")
-    assert header[:5] == ["frame", "root_x", "root_y", "root_z", "root_score"] and len(header) == 1 + 43 * 4
+    assert header[:5] == ["frame", "root_x", "root_y", "root_z", "root_score"] and header[1 + 43 * 4:] == ["flagged"]
     assert len(list((pred / "overlays").glob("*.png"))) == 8
     out = run_ok(["evaluate", "--pred", str(pred), "--gt", str(recording / "gt.csv")], capsys).out
     assert "PA-MPJPE" in out

@@ -101,8 +101,9 @@ def page_pose(skin: dict, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 def test_mesh_lines_up_with_the_skeleton(refined, recording):
     """The page's mesh, skinned as three.js does, is predict's posed mesh (Dog.pose, camera frame) and its
-    bones are joints3d.csv's joints: mesh, skeleton and cloud share the camera frame though animation.glb
-    is in the floor frame."""
+    bones are the fitted skeleton's joints (joints3d.csv is that fit blended with the network's joints,
+    within a few cm): mesh, skeleton and cloud share the camera frame though animation.glb is in the
+    floor frame."""
     p, out = refined
     assert json.loads((out / "frame.json").read_text())["frame"] == "floor"
     html = viewer_html(out, recording)
@@ -116,7 +117,8 @@ def test_mesh_lines_up_with_the_skeleton(refined, recording):
         joints, verts = page_pose(skin, k)
         want = p.dog.pose(p.fit.quats[k:k + 1], p.fit.joints_cam[k:k + 1, 0], p.fit.translations[k:k + 1])[0]
         assert np.abs(verts - want).max() < 2e-3, k                      # uint8 weights: < 2 mm
-        assert np.abs(joints - joints_csv[k]).max() < 1e-4, k
+        assert np.abs(joints - p.fit.joints_cam[k]).max() < 1e-4, k
+        assert np.abs(joints - joints_csv[k]).max() < 0.1, k
 
 
 def test_weights_quantised_to_sum_one():

@@ -12,6 +12,8 @@ from ..refine.config import DEFAULT_REFINE, REFINE_MODES, FitConfig
 
 #: frames per second of the exports when neither --fps nor the recording gives one
 DEFAULT_FPS = 30.0
+#: segment.METHODS, written out so that the CLI's options load without scipy (a test checks they agree)
+SEGMENT_METHODS = ("auto", "continuity", "background", "floor")
 #: the frames skeleton.bvh and animation.glb can be written in (PredictConfig.frame)
 FRAMES = ("floor", "camera")
 
@@ -45,6 +47,9 @@ class PredictConfig:
                       "fitted from the depth at y = 0; the camera frame when none is found) or camera (the camera "
                       "frame turned 180 degrees about x). joints3d.csv and meshes/ stay in the camera frame.",
                       choices=FRAMES)
+    segment: str = _opt("auto", "How the dog is found in frames without a mask (docs/segmentation.md): auto "
+                        "(background model where the recording allows, with depth continuity), continuity, "
+                        "background, floor (the older floor-plane + largest-blob rule).", choices=SEGMENT_METHODS)
     batch: int = _opt(16, "Frames per network batch.")
     device: str = _opt("cpu", "Where the network runs: cpu, cuda, cuda:1, ...")
 
@@ -61,6 +66,8 @@ class PredictConfig:
             raise InputError("--fps must be > 0 and --temporal >= 0")
         if self.frame not in FRAMES:
             raise InputError(f"unknown frame '{self.frame}'; choose from {', '.join(FRAMES)}")
+        if self.segment not in SEGMENT_METHODS:
+            raise InputError(f"unknown segmentation '{self.segment}'; choose from {', '.join(SEGMENT_METHODS)}")
         if self.batch < 1:
             raise InputError("batch must be 1 or more")
         return self

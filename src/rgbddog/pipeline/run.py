@@ -6,9 +6,10 @@ of the top-left pixel. Depth: uint16 millimetres (as in depth PNGs) or float met
 
 The order: read the frames once (a recording path) -> find the dog (given masks win, else
 `segment.dog_mask`) -> the network (`net.infer.predict_frames`) -> optionally the refinement
-(`refine.sequence`: shape, prior fit, mesh alignment) -> a `Prediction`. Frames that cannot be used
-are skipped with their reason; frames the refinement cannot fit keep the network's joints and are
-flagged.
+(`refine.sequence`: shape from the fully visible frames, prior fit, mesh alignment, the guard and the
+blend with the network's joints) -> plausibility checks (`pipeline.checks`) -> a `Prediction`. Frames
+that cannot be used are skipped with their reason; frames to distrust are flagged with theirs (frames
+the refinement cannot fit, or whose fit lost the network's joints, keep the network's joints).
 """
 from __future__ import annotations
 
@@ -23,8 +24,10 @@ from ..camera import Intrinsics, load_camera, project
 from ..errors import InputError
 from ..files import atomic_write, atomic_write_text, output_folder
 from ..io.joints_csv import write_joints2d, write_joints3d
-from ..io.recording import DepthMetres, depth_metres, read_recording
-from ..refine.fit import FitResult
+from ..io.recording import depth_metres, mask_png, open_recording
+from ..refine.fit import FitResult, bad_frames
+from ..refine.shape import sequence_bone_lengths
+from .checks import MIN_MASK_PIXELS, joint_checks
 from ..segment import dog_mask
 from ..shipped import network_path, prior_path, shape_model_path
 from .config import PredictConfig, resolve_fps
@@ -34,9 +37,10 @@ from .config import PredictConfig, resolve_fps
 class Prediction:
     """One predicted sequence. F = the frames that were used (frame numbers in `frames`).
 
-    joints3d (F, 43, 3) m camera frame: refined where fitted, else the network's; joints2d (F, 43, 2)
-    their pixels; scores (F, 43) the network's map peaks (about 1 = confident); flagged (F,) frames the
-    refinement could not fit (their joints are the network's), with flag_reasons (F,) ("" if none);
+    joints3d (F, 43, 3) m camera frame: refined where fitted (the fit blended with the network's joints
+    where the two agree, `refine.sequence.blend_with_network`), else the network's; joints2d (F, 43, 2)
+    their pixels; scores (F, 43) the network's map peaks (about 1 = confident); flagged (F,) frames to
+    distrust, with flag_reasons (F,) ("" if none; see below);
     network_joints3d / network_joints2d the network alone; mask_area (F,) dog pixels; skipped
     ((frame, reason), ...) frames not used at all. With a refinement: dog (the fitted shape, a
     body.Dog), shape_coefficients (PCA, None for a given dog) and fit (per-frame pose: local rotations
@@ -45,7 +49,12 @@ class Prediction:
     world: the frame skeleton.bvh and animation.glb are written in ("floor", "camera", or "camera (no
     floor found ...)" when config.frame is floor but the depth shows none); cam_to_world: (4, 4) the
     rigid map camera -> that frame (metres), None for the camera frame (the 180-degree turn about x);
-    floor: the fitted floor (n (3,), d), n.p + d = 0 in the camera frame, or None."""
+    floor: the fitted floor (n (3,), d), n.p + d = 0 in the camera frame, or None. notes: messages about
+    the whole sequence (e.g. the shape was not estimated).
+
+    flagged frames are ones to distrust (pipeline.checks, and the refinement's own: not fitted, or the
+    fit far from the network's joints, where joints3d holds the network's joints); their reasons are
+    joined by "; " in flag_reasons."""
     frames: np.ndarray
     joints3d: np.ndarray
     joints2d: np.ndarray
@@ -61,10 +70,12 @@ class Prediction:
     dog: Dog | None = None
     shape_coefficients: np.ndarray | None = None
     fit: FitResult | None = None
-    depth: np.ndarray | None = field(default=None, repr=False, compare=False)   # (F, H, W) as given, for overlays
+    source: "Inputs | None" = field(default=None, repr=False, compare=False)   # read again for overlays
+    masks: tuple = field(default=(), repr=False, compare=False)                # (F,) PackedMask, the dog's
     world: str = "camera"
     cam_to_world: np.ndarray | None = field(default=None, compare=False)
     floor: tuple | None = field(default=None, compare=False)
+    notes: tuple = ()
 
     @property
     def refined(self) -> bool:
@@ -81,13 +92,14 @@ class Prediction:
     def provenance(self) -> dict:
         """What rgbddog.json records: the version, the options, the frames used and skipped, the frame."""
         from dataclasses import asdict
-        from .. import __version__
+        from ..version import __version__
         return {"written_by": f"rgbddog {__version__} predict", "config": asdict(self.config),
                 "frames": len(self.frames), "skipped": len(self.skipped), "flagged": int(self.flagged.sum()),
-                "refined": self.refined, "world": self.world}
+                "refined": self.refined, "world": self.world, "notes": list(self.notes)}
 
     def write(self, out_dir, meshes: bool = True, overlays: bool = True, video: str | None = None) -> list[str]:
-        """Write joints3d.csv, joints2d.csv, overlays/NNNNNN.png, an optional video (.gif or .mp4, relative
+        """Write joints3d.csv, joints2d.csv, mask/NNNNNN.png (the dog masks used: given or segmented; uint8
+        255 = dog), overlays/NNNNNN.png, an optional video (.gif or .mp4, relative
         to out_dir) and skipped.csv; with a refinement also joints3d_network.csv, skeleton.bvh and
         animation.glb (y-up, in the frame `world`), frame.json (that frame), meshes/NNNNNN.obj and
         shape.json, into an existing or new folder as it is (each file atomic; `save` is the transaction).
@@ -97,22 +109,33 @@ class Prediction:
             check_video_path(video)
         out = Path(out_dir)
         refined = _save_refinement(self, out, meshes) if self.refined else []
-        extra = {"fit_loss": self.fit.loss, "flagged": self.flagged.astype(int)} if self.refined else None
+        extra = ({"fit_loss": self.fit.loss} if self.refined else {}) | {"flagged": self.flagged.astype(int)}
         write_joints3d(out / "joints3d.csv", self.frames, self.joints3d, self.scores, extra)
         write_joints2d(out / "joints2d.csv", self.frames, self.joints2d, self.scores, self.mask_area)
         if overlays or video:
             _save_overlays(self, out, overlays, video)
+        for fr, m in zip(self.frames, self.masks):        # the masks used: check them, fix them, pass them back
+            atomic_write(out / "mask" / f"{int(fr):06d}.png", lambda fh, m=m: fh.write(mask_png(m.unpack())))
         if self.skipped:
-            atomic_write_text(out / "skipped.csv", "frame,reason\n" + "".join(
-                f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in self.skipped))
-        return (["joints3d.csv", "joints2d.csv"] + (["overlays/", "contact_sheet.png"] if overlays else [])
-                + ([video] if video else [])
-                + refined + (["skipped.csv"] if self.skipped else []))
+            _write_reasons(out / "skipped.csv", self.skipped)
+        flags = [(int(fr), r) for fr, f, r in zip(self.frames, self.flagged, self.flag_reasons) if f]
+        if flags:
+            _write_reasons(out / "flagged.csv", flags)
+        return (["joints3d.csv", "joints2d.csv"] + (["mask/"] if self.masks else [])
+                + (["overlays/", "contact_sheet.png"] if overlays else [])
+                + ([video] if video else []) + refined + (["flagged.csv"] if flags else [])
+                + (["skipped.csv"] if self.skipped else []))
+
+
+def _write_reasons(path: Path, rows) -> None:
+    """frame,reason CSV of (frame, reason) pairs (skipped.csv, flagged.csv)."""
+    atomic_write_text(path, "frame,reason\n" + "".join(f"{fr},\"{r.replace(chr(34), chr(39))}\"\n" for fr, r in rows))
 
 
 #: What `write` can put in a folder (and earlier versions did, before rgbddog.json): `save` with overwrite
 #: replaces a folder holding only these (plus evaluate's metrics.json); a video's name is the user's.
-OUTPUT_NAMES = ("joints3d.csv", "joints2d.csv", "overlays", "contact_sheet.png", "skipped.csv", "joints3d_network.csv",
+OUTPUT_NAMES = ("joints3d.csv", "joints2d.csv", "mask", "overlays", "contact_sheet.png", "skipped.csv", "flagged.csv",
+                "joints3d_network.csv",
                 "skeleton.bvh", "animation.glb", "frame.json", "meshes", "shape.json", "metrics.json",
                 "overlay.gif", "overlay.mp4")
 
@@ -142,13 +165,13 @@ def _save_frame(pred: Prediction, out: Path) -> None:
         "frame": pred.world, "cam_to_world": np.asarray(T).tolist(), "floor_plane_camera": floor}, indent=1) + "\n")
 
 
-def _world(cfg: PredictConfig, cam: Intrinsics, depth, masks, roots: np.ndarray) -> dict:
-    """The frame of the BVH and glTF: depth (F, H, W) as given, masks F (H, W) dog masks, roots (F, 3) the
-    dog's root per frame (camera, m) -> Prediction's world, cam_to_world and floor."""
+def _world(cfg: PredictConfig, cam: Intrinsics, floor, roots: np.ndarray) -> dict:
+    """The frame of the BVH and glTF: floor, a `segment.SpreadSample` of (depth m, dog mask or None) pairs,
+    roots (F, 3) the dog's root per frame (camera, m) -> Prediction's world, cam_to_world and floor."""
     if cfg.frame == "camera":
         return {}
     from ..segment.ground import floor_frame, floor_plane
-    plane = floor_plane(DepthMetres(depth), masks, cam)
+    plane = floor_plane([d for d, _ in floor.items], [m for _, m in floor.items], cam) if floor.items else None
     ok = np.isfinite(roots).all(1)
     if plane is None or not ok.any():
         return {"world": "camera (no floor found in the depth; the camera frame turned 180 degrees about x)"}
@@ -158,19 +181,30 @@ def _world(cfg: PredictConfig, cam: Intrinsics, depth, masks, roots: np.ndarray)
     return {"world": "floor", "cam_to_world": floor_frame(*plane, root), "floor": plane}
 
 
+def _depth_frames(pred: Prediction):
+    """(position in pred.frames, (H, W) depth in metres) of each predicted frame, read again from the source."""
+    pos = {int(fr): k for k, fr in enumerate(pred.frames)}
+    for frames, depth, _ in pred.source.chunks(CHUNK):
+        for j, fr in enumerate(frames):
+            if int(fr) in pos:
+                yield pos[int(fr)], depth_metres(depth[j])
+
+
 def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | None) -> None:
     from ..viz.overlay import contact_sheet, overlay_panel, sheet_frames, write_video
+    if pred.source is None:
+        raise InputError("this Prediction has no depth to draw on (made without a source): pass overlays=False")
     on_sheet, sheet = set(sheet_frames(len(pred.frames))), []
 
     def images():                  # each overlay drawn once, for the PNGs, the contact sheet and the video
-        for k, fr in enumerate(pred.frames):
+        for k, depth_m in _depth_frames(pred):
+            fr = int(pred.frames[k])
             text = f"flagged: {pred.flag_reasons[k]}".rstrip(": ") if pred.flagged[k] else None
-            img = overlay_panel(depth_metres(pred.depth[k]), pred.joints2d[k], scores=pred.scores[k],
-                                frame=int(fr), text=text)
+            img = overlay_panel(depth_m, pred.joints2d[k], scores=pred.scores[k], frame=fr, text=text)
             if overlays:
                 atomic_write(out / "overlays" / f"{fr:06d}.png", lambda fh: img.save(fh, format="PNG"))
                 if k in on_sheet:
-                    sheet.append((img, f"frame {int(fr)}"))
+                    sheet.append((img, f"frame {fr}"))
             yield img
     if video:
         write_video(out / video, images(), pred.config.fps)
@@ -184,25 +218,39 @@ def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | Non
 
 # ---------------------------------------------------------------- inputs
 
-def _given_masks(masks, shape: tuple) -> list:
-    """(F, H, W) or (H, W) bool-like masks checked against the depth's (F, H, W) shape -> a list of F masks."""
+#: frames read, segmented and put through the network at a time (the refinement's windows:
+#: refine.sequence.WINDOW)
+CHUNK = 64
+
+
+@dataclass
+class Inputs:
+    """What `predict` reads: the camera, the frame rate (None: not stored), the number of frames (None:
+    not known before reading, an MKV) and `chunks(n)`, which reads the frames again on every call, n at a
+    time: (frame numbers (n,), depth (n, H, W) as given: uint16 mm or float m, n given (H, W) masks or
+    None). skipped: ((frame, reason), ...) of the frames the last full pass could not read. Memory: one
+    chunk, whatever the recording's length."""
+    cam: Intrinsics
+    fps: float | None
+    length: int | None
+    chunks: object
+    skipped: tuple = ()
+
+
+def _given_masks(masks, shape: tuple) -> np.ndarray:
+    """(F, H, W) or (H, W) bool-like masks checked against the depth's (F, H, W) shape."""
     m = np.asarray(masks, dtype=bool)
     m = m[None] if m.ndim == 2 else m
     if m.shape != tuple(shape):
         raise InputError(f"masks are {m.shape} but the depth is {tuple(shape)}: one (H, W) mask per frame")
-    return list(m)
+    return m
 
 
-def read_inputs(depth, intrinsics=None, masks=None):
-    """What `predict` takes -> (camera, frame numbers (F,), depth (F, H, W) as given, masks: a list of
-    F given (H, W) masks or None each, skipped ((frame, reason), ...) of unreadable files, the
-    recording's frames per second or None (arrays, a single PNG, a folder without one))."""
+def open_inputs(depth, intrinsics=None, masks=None, depth_scale=None, camera=None) -> Inputs:
+    """What `predict` takes (a recording path or an array; see `predict`) -> `Inputs`. A recording is
+    opened, not read: its frames stream through `Inputs.chunks`."""
     if isinstance(depth, (str, Path)):
-        rec = read_recording(depth, intrinsics)
-        given = [m if h else None for m, h in zip(rec.masks, rec.has_mask)]
-        if masks is not None:
-            given = _given_masks(masks, rec.depth_mm.shape)
-        return rec.cam, rec.frames, rec.depth_mm, given, list(rec.skipped), rec.fps
+        return _recording_inputs(open_recording(depth, intrinsics, depth_scale, camera), masks)
     d = np.asarray(depth)
     d = d[None] if d.ndim == 2 else d
     if d.ndim != 3 or not (np.issubdtype(d.dtype, np.integer) or np.issubdtype(d.dtype, np.floating)):
@@ -213,21 +261,92 @@ def read_inputs(depth, intrinsics=None, masks=None):
     cam = load_camera(intrinsics)
     if d.shape[1:] != (cam.height, cam.width):
         raise InputError(f"depth frames are {d.shape[2]}x{d.shape[1]} but the intrinsics say {cam.width}x{cam.height}")
-    given = [None] * len(d) if masks is None else _given_masks(masks, d.shape)
-    return cam, np.arange(len(d)), d, given, [], None
+    given = None if masks is None else _given_masks(masks, d.shape)
+
+    def chunks(n):
+        for s in range(0, len(d), n):
+            yield (np.arange(s, min(s + n, len(d))), d[s:s + n],
+                   [None] * len(d[s:s + n]) if given is None else list(given[s:s + n]))
+    return Inputs(cam, None, len(d), chunks)
+
+
+def _recording_inputs(source, masks) -> Inputs:
+    """A FrameSource (io.recording) -> Inputs; masks: (F, H, W) for the readable frames in order, or None
+    (the recording's own mask files where present)."""
+    given = None if masks is None else np.asarray(masks, dtype=bool)
+    inputs = Inputs(source.cam, source.fps, source.length, None)
+
+    def chunks(n):
+        frames, depth, mask, pos = [], [], [], 0
+        for f in source:
+            if given is not None and pos >= len(given):
+                raise InputError(f"masks has {len(given)} frames but the recording has more: one mask per frame")
+            frames.append(f.frame)
+            depth.append(f.depth_mm)
+            mask.append(f.mask if given is None else given[pos])
+            pos += 1
+            if len(frames) == n:
+                yield np.array(frames), np.stack(depth), mask
+                frames, depth, mask = [], [], []
+        if frames:
+            yield np.array(frames), np.stack(depth), mask
+        inputs.skipped = tuple(source.skipped)
+        if given is not None and pos != len(given):
+            raise InputError(f"masks has {len(given)} frames but the recording has {pos} readable ones")
+    inputs.chunks = chunks
+    return inputs
+
+
+def read_inputs(depth, intrinsics=None, masks=None, depth_scale=None, camera=None):
+    """What `predict` takes, all in memory -> (camera, frame numbers (F,), depth (F, H, W) as given,
+    masks: a list of F given (H, W) masks or None each, skipped ((frame, reason), ...) of unreadable
+    files, the recording's frames per second or None). For short inputs and tests; `predict` streams."""
+    inputs = open_inputs(depth, intrinsics, masks, depth_scale, camera)
+    parts = list(inputs.chunks(CHUNK))
+    shape = (0, inputs.cam.height, inputs.cam.width)
+    frames = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, int)
+    return (inputs.cam, frames, np.concatenate([p[1] for p in parts]) if parts else np.zeros(shape, np.uint16),
+            [m for p in parts for m in p[2]], list(inputs.skipped), inputs.fps)
+
+
+# ---------------------------------------------------------------- masks kept small
+
+@dataclass(frozen=True)
+class PackedMask:
+    """An (H, W) bool mask as its bounding box (top, left, height, width) and the box's bits."""
+    shape: tuple
+    box: tuple
+    bits: np.ndarray
+
+    @staticmethod
+    def pack(mask: np.ndarray) -> "PackedMask":
+        rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+        if len(rows) == 0:
+            return PackedMask(mask.shape, (0, 0, 0, 0), np.zeros(0, np.uint8))
+        t, l, h, w = rows[0], cols[0], rows[-1] + 1 - rows[0], cols[-1] + 1 - cols[0]
+        return PackedMask(mask.shape, (int(t), int(l), int(h), int(w)), np.packbits(mask[t:t + h, l:l + w]))
+
+    def unpack(self) -> np.ndarray:
+        m = np.zeros(self.shape, bool)
+        t, l, h, w = self.box
+        if h and w:
+            m[t:t + h, l:l + w] = np.unpackbits(self.bits, count=h * w).reshape(h, w).astype(bool)
+        return m
 
 
 # ---------------------------------------------------------------- the pipeline
 
-def find_dogs(cam: Intrinsics, frames, depth, given, progress=None):
-    """The dog's mask in each frame (`segment.dog_mask`: a given mask wins) -> (positions of the frames with
-    a dog, their masks, ((frame, reason), ...) for the others)."""
+def find_dogs(cam: Intrinsics, frames, depth, given, segmenter=None, progress=None):
+    """The dog's mask in each frame (`segment.dog_mask`: a given mask wins, else `segmenter`) -> (positions
+    of the frames with a dog, their masks, ((frame, reason), ...) for the others)."""
     keep, masks, skipped = [], [], []
     for k in range(len(frames)):
         try:
-            m = dog_mask(depth_metres(depth[k]), cam, given[k])
+            m = dog_mask(depth_metres(depth[k]), cam, given[k], segmenter() if given[k] is None else None)
             if not m.any():
                 raise InputError("empty mask: no dog pixels")
+            if m.sum() < MIN_MASK_PIXELS:
+                raise InputError(f"mask of {int(m.sum())} pixels: too small to be a dog (at least {MIN_MASK_PIXELS})")
             keep.append(k)
             masks.append(m)
         except InputError as e:
@@ -237,25 +356,113 @@ def find_dogs(cam: Intrinsics, frames, depth, given, progress=None):
     return np.array(keep, dtype=int), masks, skipped
 
 
-def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape_model=None,
-            progress=None, **options) -> Prediction:
+def _segmenter(cfg: PredictConfig, inputs: Inputs):
+    """-> a function giving the recording's one `segment.Segmenter`, made the first time a frame has no
+    mask; its background model prepared from frames spread over the recording (a reading pass) unless
+    get.reading is set (the recording is being read: a first masked chunk, then unmasked frames), where
+    auto falls back to depth continuity."""
+    from ..segment import Segmenter, spread_sample
+    made = []
+
+    def get():
+        if not made:
+            method = "continuity" if get.reading and cfg.segment == "auto" else cfg.segment
+            seg = Segmenter(inputs.cam, method)
+            if method in ("auto", "background") and not get.reading:
+                seg.prepare(spread_sample((depth_metres(d) for _, dd, _ in inputs.chunks(CHUNK) for d in dd),
+                                          length=inputs.length))
+            made.append(seg)
+        return made[0]
+    get.reading = False
+    return get
+
+
+@dataclass
+class _Pass1:
+    """What the first pass keeps of each used frame (a few KB): the network's joints, the packed mask,
+    the depth checks; and the floor sample and the skipped frames."""
+    frames: list = field(default_factory=list)
+    joints: list = field(default_factory=list)
+    uv: list = field(default_factory=list)
+    score: list = field(default_factory=list)
+    area: list = field(default_factory=list)
+    masks: list = field(default_factory=list)
+    checks: list = field(default_factory=list)
+    truncated: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)
+
+
+def _network_pass(net, cfg: PredictConfig, inputs: Inputs, stage) -> tuple:
+    """Read, find the dog and run the network chunk by chunk; keep only per-frame results."""
+    from ..net.infer import predict_frames
+    from .checks import depth_reasons, touches_edge
+    from ..segment import SpreadSample
+    keep_all, floor = _Pass1(), SpreadSample(10, inputs.length)
+    done, progress = 0, stage("network")
+    segmenter = _segmenter(cfg, inputs)
+    first = next(inputs.chunks(CHUNK), None)                 # a frame without a mask: the segmenter reads
+    if first is not None and any(m is None for m in first[2]):   # the recording before pass 1, not inside it
+        segmenter()
+    segmenter.reading = True
+    for frames, depth, given in inputs.chunks(CHUNK):
+        keep, dog_masks, no_dog = find_dogs(inputs.cam, frames, depth, given, segmenter)
+        by_pos = dict(zip(keep.tolist(), dog_masks))
+        for k in range(len(frames)):
+            floor.offer((depth_metres(depth[k]), by_pos.get(k)))
+        out = predict_frames(net, inputs.cam, frames[keep], lambda i: depth_metres(depth[keep[i]]), dog_masks,
+                             cfg.decoder, cfg.batch, cfg.device, cfg.flip, cfg.scales, cfg.side_check)
+        keep_all.skipped += no_dog + list(out.skipped)
+        for i, k in enumerate(out.index):
+            m = dog_masks[k]
+            keep_all.checks.append(depth_reasons(depth_metres(depth[keep[k]]), m))
+            keep_all.truncated.append(touches_edge(m))
+            keep_all.masks.append(PackedMask.pack(m))
+        keep_all.frames += list(out.frames)
+        keep_all.joints += list(out.joints_cam)
+        keep_all.uv += list(out.uv)
+        keep_all.score += list(out.score)
+        keep_all.area += list(out.mask_area)
+        done += len(frames)
+        if progress:
+            progress(done, max(done, inputs.length or 0))
+    keep_all.skipped += list(inputs.skipped)
+    return keep_all, floor
+
+
+def _clouds(inputs: Inputs, used: dict, masks: list, K) -> object:
+    """(position among the used frames, its depth cloud) in frame order, read again chunk by chunk.
+    used: frame number -> position."""
+    from ..refine.mesh_align import depth_cloud
+    for frames, depth, _ in inputs.chunks(CHUNK):
+        for k, fr in enumerate(frames):
+            i = used.get(int(fr))
+            if i is not None:
+                yield i, depth_cloud(depth_metres(depth[k]), masks[i].unpack(), K)
+
+
+def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None, model=None, prior=None,
+            shape_model=None, progress=None, **options) -> Prediction:
     """Depth frames -> `Prediction`.
 
     depth: an (F, H, W) or (H, W) array (integer millimetres or float metres, 0 = no reading), or a
-    recording path (a folder as `rgbddog render` writes, or one 16-bit depth PNG). intrinsics: an
-    `Intrinsics`, a dict, a camera JSON path or a sensor name (kinect_v2, ...); for a recording folder
-    the default is its intrinsics.json. masks: (F, H, W) bool, or None (a recording's mask/ files where
-    present, else `segment.dog_mask` finds the dog). model, prior, shape_model: paths (default: the
-    shipped ones, `rgbddog.shipped`) or, for model and prior, loaded objects. progress(stage, done,
-    total): called as frames go through each stage. options: `PredictConfig` fields (decoder, flip,
-    scales, side_check, refine, shape, warm_start, temporal, fps, frame, batch, device); fps None (the default)
-    is the recording's frame rate (fps in its intrinsics.json), else 30."""
-    from ..net.infer import predict_frames
+    recording path (`io.recording.open_recording`: a folder as `rgbddog render` writes, a folder of
+    16-bit PNG/TIFF/NPY depth files, one such file, an Azure Kinect .mkv, a RealSense .bag; see
+    docs/recordings.md). intrinsics: an `Intrinsics`, a dict, a camera file (ours, Open3D, ROS or OpenCV
+    YAML, Azure calibration JSON) or a sensor name (kinect_v2, ...); default: the recording's own.
+    depth_scale: metres per depth unit in the files (default the format's: millimetres for PNG);
+    camera: read only files whose name starts with this prefix (several cameras in one folder).
+    masks: (F, H, W) bool, or None (a recording's mask/ files where present, else `segment.dog_mask`
+    finds the dog). model, prior, shape_model: paths (default: the shipped ones, `rgbddog.shipped`) or,
+    for model and prior, loaded objects. progress(stage, done, total): called as frames go through each
+    stage. options: `PredictConfig` fields (decoder, flip, scales, side_check, refine, shape, warm_start,
+    temporal, fps, frame, batch, device); fps None (the default) is the recording's frame rate, else 30.
+
+    A recording streams: it is read chunk by chunk (once for the network, again for the mesh term), and
+    only a few KB per frame are kept, so memory does not grow with its length beyond that."""
     from ..net.model import load_model
     cfg = PredictConfig(**options).validate()
-    cam, frames, depth, given, skipped, rec_fps = read_inputs(depth, intrinsics, masks)
-    cfg = replace(cfg, fps=resolve_fps(cfg.fps, rec_fps))      # explicit fps, else the recording's, else 30
-    n_input = len(frames) + len(skipped)
+    inputs = open_inputs(depth, intrinsics, masks, depth_scale, camera)
+    cfg = replace(cfg, fps=resolve_fps(cfg.fps, inputs.fps))      # explicit fps, else the recording's, else 30
     # everything that can fail on a bad file fails here, before the long work
     net = model if model is not None and not isinstance(model, (str, Path)) else load_model(model or network_path())
     if cfg.refine != "none":
@@ -266,36 +473,43 @@ def predict(depth, intrinsics=None, masks=None, *, model=None, prior=None, shape
             read_dog_spec(cfg.shape)
     stage = (lambda name: (lambda done, total: progress(name, done, total))) if progress else (lambda name: None)
 
-    keep, dog_masks, no_dog = find_dogs(cam, frames, depth, given, stage("finding the dog"))
-    frames, depth = frames[keep], depth[keep]
-    out = predict_frames(net, cam, frames, lambda k: depth_metres(depth[k]), dog_masks, cfg.decoder, cfg.batch,
-                         cfg.device, cfg.flip, cfg.scales, cfg.side_check, progress=stage("network"))
-    skipped = tuple(sorted(skipped + no_dog + list(out.skipped)))
-    if len(out.frames) == 0:
+    p1, floor = _network_pass(net, cfg, inputs, stage)
+    skipped = tuple(sorted(p1.skipped))
+    if not p1.frames:
         reasons = "; ".join(f"frame {fr}: {r}" for fr, r in skipped[:3])
-        raise InputError(f"no usable frame among {n_input} ({reasons})")
-    n = len(out.frames)
-    common = dict(frames=out.frames, scores=out.score, network_joints3d=out.joints_cam, network_joints2d=out.uv,
-                  mask_area=out.mask_area, skipped=skipped, cam=cam, config=cfg, depth=depth[out.index])
+        raise InputError(f"no usable frame among {len(skipped)} ({reasons})")
+    frames, net_j, net_uv = np.array(p1.frames, dtype=int), np.stack(p1.joints), np.stack(p1.uv)
+    common = dict(frames=frames, scores=np.stack(p1.score), network_joints3d=net_j, network_joints2d=net_uv,
+                  mask_area=np.array(p1.area, dtype=int), skipped=skipped, cam=inputs.cam, config=cfg,
+                  source=inputs, masks=tuple(p1.masks))
+    truncated = np.array(p1.truncated, dtype=bool)
     if cfg.refine == "none":
-        common |= _world(cfg, cam, depth[out.index], [dog_masks[i] for i in out.index], out.joints_cam[:, 0])
-        return Prediction(joints3d=out.joints_cam, joints2d=out.uv, flagged=np.zeros(n, bool),
-                          flag_reasons=("",) * n, **common)
+        ok = ~bad_frames(net_j)
+        bones = sequence_bone_lengths(net_j, ok) if ok.any() else None
+        checks = joint_checks(inputs.cam, p1.checks, truncated, net_j, net_uv, bones)
+        common |= _world(cfg, inputs.cam, floor, net_j[:, 0])
+        return Prediction(joints3d=net_j, joints2d=net_uv, flagged=np.array([bool(r) for r in checks]),
+                          flag_reasons=tuple("; ".join(r) for r in checks), **common)
 
-    from ..refine.mesh_align import depth_cloud
-    from ..refine.sequence import choose_dog, refine
-    dog, coeffs = choose_dog(cfg.shape, out.joints_cam, shape_model or shape_model_path())
-    K = (cam.fx, cam.fy, cam.cx, cam.cy)
+    from ..refine.sequence import choose_dog, combine_with_network, refine
+    clear = np.array([not c for c in p1.checks]) & ~truncated    # fully visible, with depth: the shape's evidence
+    dog, coeffs, note = choose_dog(cfg.shape, net_j, shape_model or shape_model_path(), clear)
+    K = (inputs.cam.fx, inputs.cam.fy, inputs.cam.cx, inputs.cam.cy)
     clouds = None
     if cfg.refine == "prior+mesh":
-        clouds = [depth_cloud(depth_metres(depth[i]), dog_masks[i], K) for i in out.index]
-    fit = refine(out.joints_cam, out.uv, K, dog, prior, cfg.refine, clouds, cfg.fit_config(),
+        clouds = iter(_clouds(inputs, {int(fr): i for i, fr in enumerate(frames)}, p1.masks, K))
+    fit = refine(net_j, net_uv, K, dog, prior, cfg.refine, clouds, cfg.fit_config(),
                  progress=stage(f"fitting ({cfg.refine})"))
-    flagged = fit.flagged             # frames the fit could not use keep the network's joints
-    joints = np.where(flagged[:, None, None], out.joints_cam, fit.joints_cam)
-    uv = np.where(flagged[:, None, None], out.uv, project(joints, cam))
-    reasons = tuple("prediction unusable (NaN or collapsed joints), not refined" if f else "" for f in flagged)
-    common |= _world(cfg, cam, depth[out.index], [dog_masks[i] for i in out.index],
-                     np.where(flagged[:, None], np.nan, fit.joints_cam[:, 0]))
-    return Prediction(joints3d=joints, joints2d=uv, flagged=flagged, flag_reasons=reasons, dog=dog,
-                      shape_coefficients=coeffs, fit=fit, **common)
+    unfit = fit.flagged                                  # NaN / collapsed network joints: not fitted
+    joints, far, fit = combine_with_network(fit, net_j, dog)   # the guard and the blend
+    uv = np.where(fit.flagged[:, None, None], net_uv, project(joints, inputs.cam))
+    checks = joint_checks(inputs.cam, p1.checks, truncated, joints, uv, dog.bone_lengths)
+    for k in np.flatnonzero(unfit):
+        checks[k].insert(0, "prediction unusable (NaN or collapsed joints), not refined")
+    for k in np.flatnonzero(far):
+        checks[k].insert(0, f"refinement far from the network (fit loss {1000 * fit.loss[k]:.0f} mm, sequence "
+                            f"median {1000 * np.nanmedian(fit.loss):.0f} mm): the network's joints kept")
+    common |= _world(cfg, inputs.cam, floor, np.where(fit.flagged[:, None], np.nan, fit.joints_cam[:, 0]))
+    return Prediction(joints3d=joints, joints2d=uv, flagged=np.array([bool(r) for r in checks]),
+                      flag_reasons=tuple("; ".join(r) for r in checks), dog=dog, shape_coefficients=coeffs,
+                      fit=fit, notes=(note,) if note else (), **common)

@@ -11,6 +11,7 @@ that world frame instead.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,25 +36,123 @@ def world_transform(cam_to_world: np.ndarray | None) -> np.ndarray:
     return CAM_TO_Y_UP if cam_to_world is None else np.asarray(cam_to_world)
 
 
-def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path) -> tuple[Dog, np.ndarray | None]:
-    """'estimate' (bones of the predicted joints -> shape model), a preset name, a params JSON or a
-    predict shape.json (`body.params.dog_from_spec`) -> (dog, shape coefficients or None)."""
-    if shape == "estimate":
+#: fewest fully visible, usable frames the shape is estimated from; with fewer, a size-matched preset
+MIN_SHAPE_FRAMES = 3
+
+
+def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path,
+               usable: np.ndarray | None = None) -> tuple[Dog, np.ndarray | None, str]:
+    """'estimate' (bones of the predicted joints (F, 43, 3) -> shape model), a preset name, a params JSON
+    or a predict shape.json (`body.params.dog_from_spec`) -> (dog, shape coefficients or None, a note: ""
+    or why the estimate was not used). usable (F,) bool: the frames the estimate may use (fully
+    visible, confident); NaN/collapsed frames never count. With fewer than MIN_SHAPE_FRAMES of them,
+    the preset whose bones sum closest to the predicted bones' is used."""
+    if shape != "estimate":
+        return (*dog_from_spec(shape, shape_model_path), "")
+    ok = ~bad_frames(joints_cam) & (True if usable is None else np.asarray(usable, bool))
+    if ok.sum() >= MIN_SHAPE_FRAMES:
         model = ShapeModel.load(shape_model_path)
-        return estimate_dog(model, joints_cam, ~bad_frames(joints_cam))
-    return dog_from_spec(shape, shape_model_path)
+        return (*estimate_dog(model, joints_cam, ok), "")
+    dog = size_matched_preset(joints_cam[~bad_frames(joints_cam)])
+    return dog, None, (f"{int(ok.sum())} fully visible frames (fewer than {MIN_SHAPE_FRAMES}): the shape is the "
+                       f"preset '{dog.name}', matched to the predicted size, not estimated")
+
+
+def size_matched_preset(joints_cam: np.ndarray) -> Dog:
+    """The breed preset whose 42 bones sum closest to the median sum of the predicted joints' (F, 43, 3)
+    (the beagle, mid-sized, without any frame)."""
+    from ..body.dog import make_dog
+    from ..body.params import PRESET_NAMES, preset
+    from ..body.skeleton import bone_lengths
+    if len(joints_cam) == 0:
+        return make_dog(preset("beagle"))
+    total = float(np.nanmedian(bone_lengths(joints_cam).sum(-1)))
+    dogs = [make_dog(preset(n)) for n in PRESET_NAMES]
+    return min(dogs, key=lambda d: abs(float(d.bone_lengths.sum()) - total))
+
+
+#: the fit runs in windows of WINDOW frames (the temporal term couples a window), each sharing OVERLAP
+#: frames with the one before: memory bounded by a window, whatever the sequence's length
+WINDOW, OVERLAP = 128, 8
 
 
 def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: FitConfig = FitConfig(),
            progress=None) -> FitResult:
-    """Predicted joints (F, 43, 3), pixels (F, 43, 2), cam (fx, fy, cx, cy) -> the prior fit
-    (mode 'prior') or the prior fit with mesh alignment to per-frame clouds (mode 'prior+mesh')."""
+    """Predicted joints (F, 43, 3), pixels (F, 43, 2), cam (fx, fy, cx, cy) -> the prior fit (mode
+    'prior') or the prior fit with mesh alignment (mode 'prior+mesh'; clouds: an iterator of (position,
+    mesh_align.DepthCloud) in position order, read as the windows need them). Windows of WINDOW frames
+    share OVERLAP frames, whose second fit is dropped: one `PriorFitter.fit` for F <= WINDOW."""
     if mode not in REFINE_MODES[1:]:
         raise InputError(f"unknown refinement '{mode}'; choose from {', '.join(REFINE_MODES)}")
     if mode == "prior+mesh" and clouds is None:
         raise InputError("--refine prior+mesh needs the depth frames")
     fitter = PriorFitter(prior, dog, cfg)
-    return fitter.fit(joints_cam, uv, cam, clouds=clouds if mode == "prior+mesh" else None, progress=progress)
+    clouds = iter(clouds) if mode == "prior+mesh" else None
+    F = len(joints_cam)
+    out = {k: np.full((F,) + s, np.nan) for k, s in (("j", (43, 3)), ("q", (43, 4)), ("t", (43, 3)), ("l", ()))}
+    flagged = np.zeros(F, bool)
+    held, start = {}, 0                                            # held: position -> cloud of the window
+    while start < F:
+        lo = max(0, start - OVERLAP)
+        hi = min(F, lo + WINDOW)
+        window = None
+        if clouds is not None:
+            while len(held) < hi - lo:
+                i, c = next(clouds)
+                held[i] = c
+            window = [held[i] for i in range(lo, hi)]
+        res = fitter.fit(joints_cam[lo:hi], uv[lo:hi], cam, clouds=window)
+        new = slice(start - lo, hi - lo)
+        for key, arr in (("j", res.joints_cam), ("q", res.quats), ("t", res.translations), ("l", res.loss)):
+            out[key][start:hi] = arr[new]
+        flagged[start:hi] = res.flagged[new]
+        held = {i: c for i, c in held.items() if i >= hi - OVERLAP}
+        start = hi
+        if progress:
+            progress(start, F)
+    return FitResult(out["j"], out["q"], out["t"], out["l"], flagged)
+
+
+#: The refinement guard. rel = a frame's fit loss (the weighted mean distance to the network's joints,
+#: m) over the dog's size (the sum of its 42 bones, m). A frame with rel above GUARD_LIMIT, or above
+#: GUARD_RATIO x the sequence's median and GUARD_LIMIT / 2, lost the network's joints: it keeps them.
+#: Chosen on validation shards, not the test split (docs/benchmarks.md, "Refinement guard and blend").
+GUARD_LIMIT, GUARD_RATIO = 0.10, 4.0
+#: The blend: a joint where the fit and the network agree within about BLEND_TAU x the dog's size takes
+#: the network's position (the network is the finer measurement there), where they disagree the fit's
+#: (the network is the outlier): weight exp(-(distance / tau)^2) on the network.
+BLEND_TAU = 0.025
+
+
+def far_from_network(loss: np.ndarray, dog: Dog) -> np.ndarray:
+    """(F,) fit losses (m, NaN = not fitted) -> (F,) bool: the fit stayed far from the network's joints."""
+    rel = np.nan_to_num(np.asarray(loss, float), nan=0.0) / float(dog.bone_lengths.sum())
+    fitted = np.isfinite(np.asarray(loss, float))
+    if not fitted.any():
+        return np.zeros(len(rel), bool)
+    median = float(np.median(rel[fitted]))
+    return fitted & ((rel > GUARD_LIMIT) | ((rel > GUARD_RATIO * median) & (rel > GUARD_LIMIT / 2)))
+
+
+def blend_with_network(fit_joints: np.ndarray, net_joints: np.ndarray, dog: Dog, tau: float = BLEND_TAU) -> np.ndarray:
+    """Fitted (F, 43, 3) and network (F, 43, 3) joints, camera m -> (F, 43, 3): per joint the network's
+    where the two agree (within about tau x the dog's size), the fit's where they do not. tau 0: the fit."""
+    if tau <= 0:
+        return fit_joints
+    dist = np.linalg.norm(net_joints - fit_joints, axis=-1)
+    w = np.exp(-(dist / (tau * float(dog.bone_lengths.sum()))) ** 2)
+    w = np.where(np.isfinite(w), w, 0.0)[..., None]
+    return fit_joints + w * (np.nan_to_num(net_joints) - fit_joints)
+
+
+def combine_with_network(fit: FitResult, net_joints: np.ndarray, dog: Dog) -> tuple[np.ndarray, np.ndarray, FitResult]:
+    """What predict outputs from a fit and the network's joints (F, 43, 3) camera m -> (joints (F, 43, 3):
+    the blend where fitted, the network's where the fit failed or the guard fired; far (F,) bool: the
+    guard's frames; the fit with those frames flagged too, so the BVH, glTF and meshes skip them)."""
+    far = far_from_network(fit.loss, dog) & ~fit.flagged
+    fit = replace(fit, flagged=fit.flagged | far)
+    joints = np.where(fit.flagged[:, None, None], net_joints, blend_with_network(fit.joints_cam, net_joints, dog))
+    return joints, far, fit
 
 
 def _filled(a: np.ndarray, ok: np.ndarray, fallback: np.ndarray) -> np.ndarray:

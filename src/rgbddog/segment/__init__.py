@@ -13,7 +13,7 @@ import numpy as np
 from ..camera import Intrinsics
 from ..errors import InputError
 from .floor import mask_from_depth
-from .segmenter import METHODS, Segmenter, background_depth, spread_sample  # noqa: F401
+from .segmenter import METHODS, Segmenter, SpreadSample, background_depth, spread_sample  # noqa: F401
 
 
 def dog_mask(depth_m: np.ndarray, cam: Intrinsics, mask: np.ndarray | None = None,

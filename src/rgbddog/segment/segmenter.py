@@ -477,16 +477,35 @@ def background_depth(frames_m: np.ndarray, percentile: float = BG_PERCENTILE) ->
     return bg
 
 
+class SpreadSample:
+    """Up to n items spread evenly over a stream, kept as it goes by (`offer` each item in order; `items`
+    at the end): with a known length, every length/n-th; else every k-th, k doubling whenever 2n are
+    kept (bounded memory), thinned to n at the end."""
+
+    def __init__(self, n: int = SAMPLE_FRAMES, length: int | None = None):
+        self.n, self.pos, self.step, self.kept = n, 0, 1, []
+        self.want = None if length is None else set(
+            np.unique(np.linspace(0, max(length - 1, 0), min(n, length)).round().astype(int)).tolist())
+
+    def offer(self, item) -> None:
+        if self.want is not None:
+            if self.pos in self.want:
+                self.kept.append(item)
+        elif self.pos % self.step == 0:
+            self.kept.append(item)
+            if len(self.kept) >= 2 * self.n:
+                self.kept, self.step = self.kept[::2], self.step * 2
+        self.pos += 1
+
+    @property
+    def items(self) -> list:
+        k = self.kept
+        return [k[i] for i in np.unique(np.linspace(0, len(k) - 1, self.n).round().astype(int))] if len(k) > self.n else k
+
+
 def spread_sample(frames, n: int = SAMPLE_FRAMES, length: int | None = None) -> list:
-    """Up to n items spread evenly over an iterable (e.g. a recording's depth frames): with a known
-    length, every length/n-th; else every k-th, k doubling whenever 2n are kept (one pass, bounded memory)."""
-    if length is not None:
-        want = set(np.unique(np.linspace(0, max(length - 1, 0), min(n, length)).round().astype(int)).tolist())
-        return [f for k, f in enumerate(frames) if k in want]
-    kept, step = [], 1
-    for k, f in enumerate(frames):
-        if k % step == 0:
-            kept.append(f)
-            if len(kept) >= 2 * n:
-                kept, step = kept[::2], step * 2
-    return [kept[i] for i in np.unique(np.linspace(0, len(kept) - 1, n).round().astype(int))] if len(kept) > n else kept
+    """Up to n items spread evenly over an iterable (e.g. a recording's depth frames), one pass (`SpreadSample`)."""
+    sample = SpreadSample(n, length)
+    for f in frames:
+        sample.offer(f)
+    return sample.items
