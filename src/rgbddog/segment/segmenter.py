@@ -44,7 +44,10 @@ MIN_TOP, MAX_TOP = 0.08, 1.3           # its highest point above the floor (a pe
 MAX_BOTTOM = 0.6                       # its lowest point above the floor (jumping, on a sofa)
 STAND = 0.12                           # lowest point under this: it stands on the floor
 MIN_AREA = 0.004                       # m^2 of visible surface (6 x 6 cm): smaller pieces are noise
-JOIN = 0.12                            # m: pieces closer than this in 3D (occlusion splits) are one dog
+JOIN = 0.12                            # m: pieces closer than this in 3D (occlusion splits) are one dog,
+JOIN_SHARE = 0.25                      # or closer than this share of the dog's length (a big dog's far
+                                       # legs stand 15-25 cm behind its near ones)
+GROW_LIMIT = 1.5                       # growing may add at most half the dog's pixels again
 # large planes
 PLANE_MIN_EXTENT = 0.9                 # m, both ways: wider than any flat patch of a dog
 PLANE_MIN_SHARE = 0.04                 # of the sampled points
@@ -86,6 +89,12 @@ def plane_tol(z):
 def plane_margin(z):
     """Readings this close (m) to a large plane are removed with it: 5 sigma, at least 3 cm (grazing floor)."""
     return np.maximum(0.03, 5.0 * sigma_z(z))
+
+
+def grow_margin(z):
+    """Readings this close (m) to a large plane are not grown into: 2.5 sigma, at least 1.2 cm (a paw's
+    lowest centimetre stays with the floor; the plane_margin of 3 cm would take a short dog's paws)."""
+    return np.maximum(0.012, 2.5 * sigma_z(z))
 
 
 def fg_tol(z):
@@ -180,9 +189,10 @@ def large_planes(depth_m: np.ndarray, cam: Intrinsics, rng: np.random.Generator)
     return planes, floor
 
 
-def _off_planes(P: np.ndarray, valid: np.ndarray, planes) -> np.ndarray:
+def _off_planes(P: np.ndarray, valid: np.ndarray, planes, margin=None) -> np.ndarray:
+    """Valid readings farther than `margin` (m, default `plane_margin`) from every large plane."""
     keep = valid.copy()
-    margin = plane_margin(P[..., 2])
+    margin = plane_margin(P[..., 2]) if margin is None else margin
     for n, d in planes:
         keep &= np.abs(P @ n + d) >= margin
     return keep
@@ -397,6 +407,8 @@ class Segmenter:
         m = empty.reshape(-1).copy()
         m[found.pix] = True
         m = m.reshape(depth_m.shape)
+        if mode != "continuity":
+            m = _grown(depth_m, P, valid, m, planes, self.cam.fx)
         # dropouts enclosed by the dog are the dog (no reading there, but the silhouette covers them)
         m |= ndimage.binary_fill_holes(m) & ~valid
         # and so is a one-pixel rim without readings round it: a ToF sensor drops the dog's silhouette,
@@ -449,7 +461,7 @@ class Segmenter:
             joined, keep_rest = False, []
             for c in rest:
                 dist = tree.query(_subsample(c.pts, 400), k=1)[0].min()
-                if dist < JOIN:
+                if dist < max(JOIN, JOIN_SHARE * dog.length):
                     m = dog.merged(c, self.cam, floor)
                     if m.plausible():
                         dog, joined = m, True
@@ -460,6 +472,18 @@ class Segmenter:
             if not joined:
                 break
         return dog
+
+
+def _grown(depth_m, P, valid, dog, planes, fx: float) -> np.ndarray:
+    """The dog's mask grown into readings the background test left out (a leg near the floor, seen in
+    front of the floor just behind it; the paws, nearer the floor than `plane_margin`) that join it
+    across small depth steps and lie more than `grow_margin` off every large plane; unchanged when
+    growing would add more than GROW_LIMIT - 1 of its pixels (it ran into the scene)."""
+    cand = valid & _off_planes(P, valid, planes, grow_margin(P[..., 2]))
+    lab, _ = pieces(depth_m, cand | dog, fx)
+    ids = np.unique(lab[dog])
+    grown = np.isin(lab, ids[ids > 0]) | dog
+    return grown if grown.sum() <= GROW_LIMIT * dog.sum() else dog
 
 
 def background_depth(frames_m: np.ndarray, percentile: float = BG_PERCENTILE) -> np.ndarray:
