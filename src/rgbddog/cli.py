@@ -282,15 +282,28 @@ def dataset():
 @click.option("--out", "out_dir", **_OUT_DIR)
 @click.option("--workers", type=int, default=1, show_default=True, help="Local worker processes.")
 @click.option("--shard", "shard_spec", default=None, help="i/N: build only this share of the shards (cluster arrays).")
-def dataset_generate(config_path, out_dir, workers, shard_spec):
-    """Render dogs x motions (x mirrors) x cameras into HDF5 shards; rerun to resume after a kill."""
+@click.option("--overwrite", is_flag=True, help="--out holds a dataset of another config: rebuild its shards with "
+              "this one (finished shards of this config are kept).")
+@click.option("--scheduler", default=None, help="A Dask scheduler address (tcp://HOST:8786): build the shards on its "
+              "workers instead of --workers (needs rgbddog[cluster]; docs/rendering.md).")
+def dataset_generate(config_path, out_dir, workers, shard_spec, overwrite, scheduler):
+    """Render dogs x motions (x mirrors) x cameras into HDF5 shards; rerun to resume after a kill.
+    A rerun with a changed config into the same --out is refused unless --overwrite."""
     from .data.dataset import DatasetConfig, generate_dataset, select_shards
     cfg = DatasetConfig.from_file(config_path)
     shards = select_shards(len(cfg.units()), shard_spec)
     if workers < 1:
         raise InputError("--workers must be 1 or more")
+    if scheduler and shard_spec:
+        raise InputError("--scheduler builds every shard: leave out --shard (that is for array jobs without Dask)")
     with _Progress() as p:
-        counts = generate_dataset(cfg, Path(out_dir), shards, workers, progress=p.bar("shards"))
+        if scheduler:
+            from .data.launch_dask import connect, run_on_dask
+            with connect(scheduler) as client:
+                counts = run_on_dask(cfg, Path(out_dir), client, progress=p.bar("shards"), overwrite=overwrite)
+        else:
+            counts = generate_dataset(cfg, Path(out_dir), shards, workers, progress=p.bar("shards"),
+                                      overwrite=overwrite)
     click.echo(f"{out_dir}: {counts['built']} shards built, {counts['skipped_finished']} already finished "
                f"(of {counts['shards']} for this run)")
 

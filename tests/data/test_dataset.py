@@ -77,7 +77,14 @@ def test_dask_local_cluster(tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         counts = run_on_dask(cfg, tmp_path / "ds", client)
+        # the CLI's --scheduler: the same run on the cluster, here finding every shard finished
+        cfg_path = tmp_path / "cfg.json"
+        cfg_path.write_text(json.dumps(cfg.__dict__, default=list))
+        r = subprocess.run([sys.executable, "-m", "rgbddog", "dataset", "generate", "--config", str(cfg_path),
+                            "--out", str(tmp_path / "ds"), "--scheduler", cluster.scheduler_address],
+                           capture_output=True, text=True, timeout=120)
     assert counts["built"] == 2 and all(shard_ok(p) for p in (tmp_path / "ds").glob("shard_*.h5"))
+    assert r.returncode == 0 and "0 shards built, 2 already finished" in r.stdout, r.stderr
 
 
 def test_bad_configs(tmp_path):
@@ -102,3 +109,150 @@ def test_capture_clips_are_retargeted_into_the_dataset(tmp_path, dogs):
     generate_dataset(cfg, tmp_path / "ds", [0])
     s = load_sample(tmp_path / "ds", 0)
     assert s["split"] == "test" and s["action"].startswith("capture:")
+
+
+# ---------------------------------------------------------------- faults (issue 18)
+
+ONE = dict(dogs=("jack_russell",), actions=("walk", "sit"), seconds=0.5, frame_step=10, cameras=2,
+           mirror=False, noise="none")
+
+
+def test_rerun_with_a_changed_config_is_refused_or_rebuilt_with_overwrite(tmp_path, capsys):
+    import h5py
+    from rgbddog.cli import main
+    from rgbddog.data.dataset import config_hash
+    out = tmp_path / "ds"
+    first = DatasetConfig(**ONE).validate()
+    generate_dataset(first, out, [0, 1])
+    before = _all_samples(out)
+    with h5py.File(out / "shard_00000.h5") as h:
+        assert h.attrs["config_hash"] == config_hash(first.__dict__)
+    assert json.loads((out / "config.json").read_text())["config_hash"] == config_hash(first.__dict__)
+    # the same config written differently (a list, 2 for 2.0) is the same config
+    assert config_hash(first.__dict__ | {"cameras": 2.0, "dogs": ["jack_russell"]}) == config_hash(first.__dict__)
+    # another dog, same --out: refused, nothing touched
+    changed = DatasetConfig(**(ONE | {"dogs": ("pug",), "actions": ("walk",)})).validate()
+    with pytest.raises(InputError, match="another config.*--overwrite.*new --out"):
+        generate_dataset(changed, out, [0])
+    assert _all_samples(out) == before
+    assert json.loads((out / "config.json").read_text())["config_hash"] == config_hash(first.__dict__)
+    cfg_path = tmp_path / "changed.json"
+    cfg_path.write_text(json.dumps(changed.__dict__, default=list))
+    with pytest.raises(SystemExit) as e:
+        main(["dataset", "generate", "--config", str(cfg_path), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "--overwrite" in err, err
+    # --overwrite: rebuilt with the new config; the shard the new config does not have is gone
+    counts = generate_dataset(changed, out, [0], overwrite=True)
+    assert counts == {"shards": 1, "skipped_finished": 0, "built": 1}
+    assert sorted(p.name for p in out.glob("shard_*.h5")) == ["shard_00000.h5"]
+    with h5py.File(out / "shard_00000.h5") as h:
+        assert h.attrs["dog"] == "pug" and h.attrs["config_hash"] == config_hash(changed.__dict__)
+    # a rerun (with or without --overwrite) keeps the finished shards of this config
+    assert generate_dataset(changed, out, [0], overwrite=True)["built"] == 0
+    # a shard from before the hash attribute counts by the config it stores
+    with h5py.File(out / "shard_00000.h5", "a") as h:
+        del h.attrs["config_hash"]
+    assert generate_dataset(changed, out, [0])["skipped_finished"] == 1
+
+
+def test_a_starting_run_removes_only_dead_writers_temp_files(tmp_path):
+    import socket
+    from rgbddog.data.dataset import temp_name
+    cfg = DatasetConfig(**(ONE | {"actions": ("walk", "sit", "trot", "walk")})).validate()
+    out = tmp_path / "ds"
+    out.mkdir()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    try:
+        here, there = socket.gethostname(), "node-17.cluster"
+        files = {"live_other_share": temp_name("shard_00001.h5", live.pid, here),
+                 "live_own_share": temp_name("shard_00002.h5", live.pid, here),
+                 "dead": temp_name("shard_00003.h5", dead.pid, here),
+                 "older_name_dead": f".shard_00003.h5.{dead.pid}.tmp",
+                 "other_host_own_share": temp_name("shard_00000.h5", live.pid, there),
+                 "other_host_other_share": temp_name("shard_00001.h5", 12345, there)}
+        for name in files.values():
+            (out / name).write_bytes(b"partial")
+        generate_dataset(cfg, out, select_shards(4, "0/2"))          # builds shards 0 and 2
+        left = {k for k, name in files.items() if (out / name).exists()}
+        # a live writer's file stays (even of a shard this run builds: two runs of one share both finish);
+        # a dead writer's goes; another host's pids cannot be checked: only this run's shards' files go
+        assert left == {"live_other_share", "live_own_share", "other_host_other_share"}, left
+        assert shard_ok(out / "shard_00000.h5") and shard_ok(out / "shard_00002.h5")
+    finally:
+        live.kill()
+        live.wait()
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in os.listdir("/proc"):
+        if stat.isdigit():
+            try:
+                fields = open(f"/proc/{stat}/stat").read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                kids.append(int(stat))
+    return kids
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_die_with_a_killed_parent(tmp_path):
+    cfg_path = tmp_path / "cfg.json"
+    cfg_path.write_text(json.dumps({**SMALL, "actions": ["walk", "sit", "trot"], "dogs": ["jack_russell", "pug"]}))
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-m", "rgbddog", "dataset", "generate", "--config", str(cfg_path), "--out", str(out),
+           "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers = []
+    deadline = time.time() + 120
+    while time.time() < deadline and (len(workers) < 2 or not list(out.glob(".shard_*.tmp")) and
+                                      not list(out.glob("shard_*.h5"))):
+        workers = _children(proc.pid)
+        time.sleep(0.2)
+    assert len(workers) >= 2, workers
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_running(w) for w in workers):
+        time.sleep(0.2)
+    alive = [w for w in workers if _running(w)]
+    for w in alive:                                   # do not leave them behind if the test fails
+        os.kill(w, signal.SIGKILL)
+    assert not alive, "workers outlived their killed parent"
+    n_shards = len(list(out.glob("shard_*.h5")))
+    time.sleep(1.0)
+    assert len(list(out.glob("shard_*.h5"))) == n_shards     # nobody writes on
+    # the rerun removes the killed workers' temporary files and finishes
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert len(list(out.glob("shard_*.h5"))) == 12 and not list(out.glob(".shard_*.tmp"))
+
+
+def test_the_builders_crop_equals_crop_image():
+    from rgbddog.data.dataset import crop_depth_and_mask
+    from rgbddog.data.targets import crop_image, crop_transform
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        mask = np.zeros((424, 512), bool)
+        y0, x0 = rng.integers(-40, 424), rng.integers(-40, 512)
+        mask[max(y0, 0):y0 + rng.integers(1, 300), max(x0, 0):x0 + rng.integers(1, 300)] = True
+        mask &= rng.random(mask.shape) > 0.2
+        if not mask.any():
+            continue
+        depth = rng.random(mask.shape) * 4
+        tf = crop_transform(mask, int(rng.choice([128, 256])))
+        d, m = crop_depth_and_mask(depth, mask, tf)
+        assert np.array_equal(d, crop_image(depth, mask, tf))
+        assert np.array_equal(m, crop_image(mask.astype(float), mask, tf) > 0)

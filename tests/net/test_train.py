@@ -1,3 +1,4 @@
+import os
 from dataclasses import MISSING, fields
 
 import pytest
@@ -108,7 +109,7 @@ def test_every_train_config_field_is_a_cli_option_with_the_same_default():
 @pytest.mark.parametrize("bad", [
     {"data": "no/such/dataset"}, {"model": "huge"}, {"steps": 0}, {"batch_size": 0}, {"lr": 0.0},
     {"lr": float("nan")}, {"optimizer": "sgd"}, {"warmup_steps": -1}, {"eval_every": 0},
-    {"val_every_kth_shard": 1}, {"val_samples": 0}, {"ckpt_minutes": -1.0}, {"minutes": -1.0},
+    {"val_every_kth_shard": 1}, {"val_samples": 0}, {"ckpt_minutes": -1.0}, {"ckpt_steps": -1}, {"minutes": -1.0},
     {"stop_at_step": -1}, {"coord_weight": -0.1}, {"init_from": "no/such/model.safetensors"}, {"seed": -1},
     {"device": "gpu"}, {"threads": -2}])
 def test_train_config_rejects_bad_values(bad, tmp_path):
@@ -144,3 +145,68 @@ def test_train_cli_value_of_the_wrong_type_exits_2(tmp_path, capsys):
         main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "run"), "--batch-size", "many"])
     assert e.value.code == 2 and "'--batch-size': 'many' is not a valid integer" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+# ---------------------------------------------------------------- faults (issue 18)
+
+BASE = dict(steps=2, batch_size=4, eval_every=2, val_every_kth_shard=2, val_samples=8, warmup_steps=1)
+
+
+def test_a_dataset_of_one_shard_is_a_one_line_error(tmp_path):
+    data = tmp_path / "ds"
+    cfg = DatasetConfig(dogs=("beagle",), actions=("walk",), seconds=0.5, frame_step=10, cameras=2, mirror=False,
+                        noise="none", crop_size=128).validate()
+    generate_dataset(cfg, data, [0])
+    with pytest.raises(InputError, match="has 1 shard .*used for validation: generate at least 2") as e:
+        train(TrainConfig(data=str(data), out=str(tmp_path / "run"), **BASE), log=lambda s: None)
+    assert "\n" not in str(e.value)
+    assert not (tmp_path / "run").exists()            # nothing written, no lock left
+
+
+def test_a_second_run_into_the_same_folder_is_refused_and_a_stale_lock_taken_over(tiny_data, tmp_path):
+    import socket
+    import subprocess
+    import sys
+    out = tmp_path / "run"
+    out.mkdir()
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / "train.lock").write_text(f"{other.pid} {socket.gethostname()}")
+        with pytest.raises(InputError, match=f"another training run \\(pid {other.pid}\\) is writing"):
+            train(TrainConfig(data=str(tiny_data), out=str(out), **BASE), log=lambda s: None)
+        assert (out / "train.lock").read_text().startswith(str(other.pid))       # not ours to remove
+        (out / "train.lock").write_text(f"{other.pid} node-17.cluster")
+        with pytest.raises(InputError, match="node-17.cluster .*remove the lock"):
+            train(TrainConfig(data=str(tiny_data), out=str(out), **BASE), log=lambda s: None)
+    finally:
+        other.kill()
+        other.wait()
+    (out / "train.lock").write_text(f"{other.pid} {socket.gethostname()}")       # its run was killed
+    seen = []
+    train(TrainConfig(data=str(tiny_data), out=str(out), **BASE),
+          log=lambda s: seen.append((out / "train.lock").read_text()))
+    assert seen and all(s.startswith(str(os.getpid())) for s in seen)          # held while training
+    assert not (out / "train.lock").exists() and (out / "model.safetensors").is_file()
+
+
+def test_a_checkpoint_of_another_model_names_the_model_to_use(tiny_data, tmp_path):
+    out = tmp_path / "run"
+    train(TrainConfig(data=str(tiny_data), out=str(out), **BASE), log=lambda s: None)            # cpu_small
+    with pytest.raises(InputError) as e:
+        train(TrainConfig(data=str(tiny_data), out=str(out), model="cpu_medium", **(BASE | {"steps": 4})),
+              log=lambda s: None)
+    msg = str(e.value)
+    assert "made with model cpu_small, not cpu_medium: use --model cpu_small to resume, or a new --out" in msg, msg
+    assert "corrupt" not in msg and "\n" not in msg
+
+
+def test_checkpoints_every_n_steps(tiny_data, tmp_path):
+    out = tmp_path / "run"
+    steps_in_ckpt = []
+
+    def log(line):
+        if line.startswith("  val @ 3"):
+            steps_in_ckpt.append(torch.load(out / "ckpt.pt", weights_only=True)["step"])
+    train(TrainConfig(data=str(tiny_data), out=str(out), ckpt_steps=2, **(BASE | {"steps": 3, "eval_every": 3})),
+          log=log)
+    assert steps_in_ckpt == [2]          # written at step 2, long before --ckpt-minutes

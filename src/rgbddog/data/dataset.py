@@ -19,8 +19,15 @@ made on the fly from J3D256 (`targets.heatmaps`).
 """
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
 import json
 import os
+import re
+import socket
+import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,7 +42,7 @@ from ..motion.generate import ACTIONS, ActionSpec, generate
 from ..motion.poseset import mirror_motion
 from ..render import NOISE_MODELS
 from ..render.frames import render_views
-from .targets import crop_image, crop_transform, normalise_joints
+from .targets import crop_transform, normalise_joints
 
 FORMAT = "rgbddog-shard-v1"
 
@@ -141,13 +148,135 @@ def _dog_params(name: str):
     return load_params(name)
 
 
+@functools.lru_cache(maxsize=4)
+def _cached_dog(name: str):
+    """make_dog (~1 s) once per dog and process: a worker's next shard is often the same dog's next motion
+    (units are dog-major). The Dog is only read."""
+    return make_dog(_dog_params(name))
+
+
+def config_hash(cfg_dict: dict) -> str:
+    """A short hash of a dataset config (as `DatasetConfig.__dict__`, or the JSON a shard stores): equal
+    configs give equal hashes (key order, tuples or lists, 2 or 2.0 do not matter)."""
+    def canon(v):
+        if isinstance(v, (list, tuple)):
+            return [canon(x) for x in v]
+        if isinstance(v, float) and v.is_integer():
+            return int(v)
+        return v
+    text = json.dumps({k: canon(v) for k, v in cfg_dict.items()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _shard_hash(attrs) -> str | None:
+    """The config hash of a shard: its own attribute, or (shards from before the attribute) computed from
+    the config it stores."""
+    if "config_hash" in attrs:
+        return str(attrs["config_hash"])
+    try:
+        return config_hash(json.loads(attrs["config"]))
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
+# ---------------------------------------------------------------- worker processes
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """numpy's BLAS (OpenBLAS) limited to one thread while rendering a shard. The IK's many small batched
+    products and solves run 6-13x slower with OpenBLAS's own threads, worse with several workers
+    (measured: 1.4 s instead of 9-19 s per 2-s motion on 2 cores). threadpoolctl when present, else the
+    OpenBLAS call through ctypes; a no-op where neither works."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        threadpool_limits = None
+    if threadpool_limits is not None:
+        with threadpool_limits(1):
+            yield
+        return
+    restore = []
+    for get, set_ in _openblas_calls():
+        try:
+            restore.append((set_, int(get())))
+            set_(1)
+        except (OSError, ValueError):
+            pass
+    try:
+        yield
+    finally:
+        for set_, n in restore:
+            set_(n)
+
+
+@functools.lru_cache(maxsize=1)
+def _openblas_calls() -> tuple:
+    """(get, set) num-threads functions of the OpenBLAS copies numpy and scipy load (ctypes)."""
+    import ctypes
+    import glob
+    calls = []
+    for mod in ("numpy", "scipy"):
+        try:
+            base = Path(__import__(mod).__file__).parent
+        except ImportError:
+            continue
+        for lib in glob.glob(str(base.parent / f"{mod}.libs" / "*openblas*")) + glob.glob(str(base / ".dylibs" / "*openblas*")):
+            try:
+                h = ctypes.CDLL(lib)
+            except OSError:
+                continue
+            for prefix in ("scipy_openblas", "openblas"):
+                for suffix in ("64_", ""):
+                    get = getattr(h, f"{prefix}_get_num_threads{suffix}", None)
+                    set_ = getattr(h, f"{prefix}_set_num_threads{suffix}", None)
+                    if get is not None and set_ is not None:
+                        calls.append((get, set_))
+                        break
+                else:
+                    continue
+                break
+    return tuple(calls)
+
+
+def _die_with_parent(parent: int):
+    """ProcessPoolExecutor initializer: end this worker when the process that started it is gone (a kill -9
+    of `rgbddog dataset generate` would otherwise leave workers rendering, then waiting forever). Linux:
+    prctl(PR_SET_PDEATHSIG, SIGKILL) through ctypes, at once; everywhere, a daemon thread that checks
+    os.getppid() each second (the parent's death re-parents us) and exits. A killed worker leaves at most
+    its shard's temporary file, which the next run removes (its pid is dead). `parent`: the starting
+    process's pid (passed in, so a parent that died before this runs is noticed too)."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)        # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:       # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch():
+        import time
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="rgbddog-parent-watch").start()
+
+
 def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     """Render shard `index` of cfg.units() to out_dir/shard_XXXXX.h5 (atomic); returns its path."""
+    with one_blas_thread():
+        return _build_shard(cfg, index, out_dir)
+
+
+def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     import h5py
 
     dog_name, action, mirrored = cfg.units()[index]
     final = Path(out_dir) / f"shard_{index:05d}.h5"
-    dog = make_dog(_dog_params(dog_name))
+    dog = _cached_dog(dog_name)
     if action.startswith("capture:"):
         from ..motion.mocap import load_joint_positions
         from ..motion.retarget import retarget_capture
@@ -177,8 +306,7 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
                          only_in_view=True)
     for v in views:
         tf = crop_transform(v.mask, S)
-        crop_d = crop_image(v.depth, v.mask, tf)
-        crop_m = crop_image(v.mask.astype(float), v.mask, tf) > 0
+        crop_d, crop_m = crop_depth_and_mask(v.depth, v.mask, tf)
         R, t = poses[v.camera]
         buf["depth"].append(np.clip(np.round(crop_d * 1000), 0, 65535).astype(np.uint16))
         buf["mask"].append(crop_m)
@@ -191,36 +319,108 @@ def build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
         buf["frame"].append(v.frame)
         buf["camera"].append(v.camera)
     split = "test" if (dog_name in cfg.test_dogs or clip in cfg.test_actions) else "train"
-    tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+    tmp = final.with_name(temp_name(final.name))
     final.parent.mkdir(parents=True, exist_ok=True)
     n = len(buf["frame"])
-    with h5py.File(tmp, "w") as h:
-        opts = dict(compression="gzip", compression_opts=4, chunks=True) if n else {}
-        for key, vals in buf.items():
-            arr = np.asarray(vals)
-            if n == 0:
-                arr = np.zeros((0,) + {"depth": (S, S), "mask": (S, S), "crop": (3,), "j256": (43, 3),
-                                       "joints_cam": (43, 3), "uv": (43, 2), "R": (3, 3), "t": (3,)}.get(key, ()))
-            h.create_dataset(key, data=arr, **(opts if arr.ndim > 1 else {}))
-        h.attrs.update(format=FORMAT, dog=dog_name, action=action, mirrored=bool(mirrored), split=split,
-                       samples=n, intrinsics=json.dumps(cam.__dict__), config=json.dumps(cfg.__dict__, default=list))
-    os.replace(tmp, final)
+    try:
+        with h5py.File(tmp, "w") as h:
+            opts = dict(compression="gzip", compression_opts=4, chunks=True) if n else {}
+            for key, vals in buf.items():
+                arr = np.asarray(vals)
+                if n == 0:
+                    arr = np.zeros((0,) + {"depth": (S, S), "mask": (S, S), "crop": (3,), "j256": (43, 3),
+                                           "joints_cam": (43, 3), "uv": (43, 2), "R": (3, 3), "t": (3,)}.get(key, ()))
+                h.create_dataset(key, data=arr, **(opts if arr.ndim > 1 else {}))
+            h.attrs.update(format=FORMAT, dog=dog_name, action=action, mirrored=bool(mirrored), split=split,
+                           samples=n, intrinsics=json.dumps(cam.__dict__), config=json.dumps(cfg.__dict__, default=list),
+                           config_hash=config_hash(cfg.__dict__))
+        os.replace(tmp, final)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return final
 
 
-def shard_ok(path: Path) -> bool:
-    """A finished shard: it opens, has our format and as many samples as it says."""
+def crop_depth_and_mask(depth: np.ndarray, mask: np.ndarray, tf) -> tuple[np.ndarray, np.ndarray]:
+    """`targets.crop_image` of the depth and of the mask in one go, equal to
+    (crop_image(depth, mask, tf), crop_image(mask.astype(float), mask, tf) > 0): the crop map is
+    axis-aligned, so the source column depends only on the output column and the row only on the row
+    (two 1-D index vectors instead of an (S*S, 2) inverse map, twice)."""
+    S = tf.size
+    g = np.arange(S, dtype=np.float64)
+    u = np.round((g - tf.bx) / tf.a).astype(np.int64)           # same arithmetic as CropTransform.inverse
+    v = np.round((g - tf.by) / tf.a).astype(np.int64)
+    ok_u = (u >= 0) & (u < depth.shape[1])
+    ok_v = (v >= 0) & (v < depth.shape[0])
+    uu, vv = np.where(ok_u, u, 0), np.where(ok_v, v, 0)
+    inside = ok_v[:, None] & ok_u[None, :]
+    m = mask[vv[:, None], uu[None, :]] & inside
+    d = np.where(m, depth[vv[:, None], uu[None, :]], 0.0)
+    return d, m
+
+
+def temp_name(final_name: str, pid: int | None = None, host: str | None = None) -> str:
+    """The temporary name a writer of `final_name` uses: the pid and host of the writer are in it, so a
+    starting run can tell a live writer's file from a killed one's (`_stale_temp`)."""
+    return f".{final_name}.{os.getpid() if pid is None else pid}.{socket.gethostname() if host is None else host}.tmp"
+
+
+_TEMP = re.compile(r"^\.shard_(\d+)\.h5\.(\d+)(?:\.(.+))?\.tmp$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:              # someone else's live process
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def _stale_temp(name: str, ours: set[int]) -> bool:
+    """A shard temp file to remove: its writer ran on this host and is dead, or it ran on another host
+    (whose pids we cannot check) and the shard is one this run builds. A live writer's file stays."""
+    m = _TEMP.match(name)
+    if not m:
+        return False
+    index, pid, host = int(m.group(1)), int(m.group(2)), m.group(3)
+    if host is None or host == socket.gethostname():     # no host: an older version's name, written here
+        return not _pid_alive(pid)
+    return index in ours
+
+
+def _shard_state(path: Path, want_hash: str) -> str:
+    """'missing', 'broken' (unreadable or incomplete), 'other' (finished, another config) or 'ok'."""
+    import h5py
+    if not path.exists():
+        return "missing"
+    try:
+        with h5py.File(path, "r") as h:
+            if h.attrs.get("format") != FORMAT or h["frame"].shape[0] != int(h.attrs["samples"]):
+                return "broken"
+            return "ok" if _shard_hash(h.attrs) == want_hash else "other"
+    except (OSError, KeyError, ValueError):
+        return "broken"
+
+
+def shard_ok(path: Path, want_hash: str | None = None) -> bool:
+    """A finished shard: it opens, has our format and as many samples as it says (and, given
+    `want_hash`, was made with that config)."""
     import h5py
     try:
         with h5py.File(path, "r") as h:
-            return h.attrs.get("format") == FORMAT and h["frame"].shape[0] == int(h.attrs["samples"])
-    except (OSError, KeyError):
+            ok = h.attrs.get("format") == FORMAT and h["frame"].shape[0] == int(h.attrs["samples"])
+            return ok and (want_hash is None or _shard_hash(h.attrs) == want_hash)
+    except (OSError, KeyError, ValueError):
         return False
 
 
-def pending_shards(out_dir: Path, indices) -> list[int]:
-    """The shard indices that have no finished, verified file in out_dir yet."""
-    return [i for i in indices if not shard_ok(Path(out_dir) / f"shard_{i:05d}.h5")]
+def pending_shards(out_dir: Path, indices, want_hash: str | None = None) -> list[int]:
+    """The shard indices that have no finished, verified file (of config `want_hash`) in out_dir yet."""
+    return [i for i in indices if not shard_ok(Path(out_dir) / f"shard_{i:05d}.h5", want_hash)]
 
 
 def select_shards(total: int, shard_spec: str | None) -> list[int]:
@@ -236,14 +436,59 @@ def select_shards(total: int, shard_spec: str | None) -> list[int]:
     return [k for k in range(total) if k % n == i]
 
 
-def generate_dataset(cfg: DatasetConfig, out_dir: Path, shards: list[int], workers: int = 1, progress=None) -> dict:
-    """Build the shards that are not already finished (resumable). Returns counts."""
+def prepare_out(cfg: DatasetConfig, out_dir: Path, shards: list[int], overwrite: bool = False) -> list[int]:
+    """Before building into out_dir: refuse (InputError) a folder made with another config unless
+    `overwrite`, then remove what is stale, write config.json and return the shards still to build.
+
+    The config's hash (`config_hash`) is in config.json and in every shard. Another config's config.json
+    or finished shard is refused without `overwrite`; with it, the other config's shards are rebuilt (and
+    shard files past the new config's count removed); finished shards of this config are kept either way,
+    so an interrupted --overwrite run resumes. Temporary files of dead writers, or of another host's
+    writer of a shard this run builds, are removed (a live writer's stay: `_stale_temp`)."""
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out '{out_dir}' is a file, not a folder: choose a folder name")
+    want = config_hash(cfg.__dict__)
+    cfg_file = out_dir / "config.json"
+    other = None
+    if cfg_file.is_file():
+        try:
+            old = json.loads(cfg_file.read_text())
+            old_hash = str(old.pop("config_hash", "")) or config_hash(old)
+        except (ValueError, OSError, AttributeError):
+            old_hash = "unreadable"
+        if old_hash != want:
+            other = f"config.json (hash {old_hash})"
+    states = {i: _shard_state(out_dir / f"shard_{i:05d}.h5", want) for i in shards}
+    others = [i for i, st in states.items() if st == "other"]
+    if others and other is None:
+        other = f"shard_{others[0]:05d}.h5"
+    if other and not overwrite:
+        raise InputError(f"--out '{out_dir}' holds a dataset made with another config ({other}; this config's "
+                         f"hash is {want}): pass --overwrite to rebuild it with this config, or choose a new --out")
     out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out_dir / "config.json", json.dumps(cfg.__dict__, indent=2, default=list) + "\n")
-    for stale in out_dir.glob(".shard_*.tmp"):        # a killed run's half-written shard
-        stale.unlink()
-    todo = pending_shards(out_dir, shards)
+    if overwrite:
+        total = len(cfg.units())
+        for p in out_dir.glob("shard_*.h5"):           # shards the new config does not have
+            m = re.fullmatch(r"shard_(\d+)\.h5", p.name)
+            if m and int(m.group(1)) >= total:
+                p.unlink(missing_ok=True)
+    text = json.dumps(cfg.__dict__ | {"config_hash": want}, indent=2, default=list) + "\n"
+    if not cfg_file.is_file() or cfg_file.read_text() != text:
+        atomic_write_text(cfg_file, text)
+    ours = set(shards)
+    for tmp in out_dir.glob(".shard_*.tmp"):             # a killed run's half-written shard
+        if _stale_temp(tmp.name, ours):
+            tmp.unlink(missing_ok=True)
+    return [i for i, st in states.items() if st != "ok"]
+
+
+def generate_dataset(cfg: DatasetConfig, out_dir: Path, shards: list[int], workers: int = 1, progress=None,
+                     overwrite: bool = False) -> dict:
+    """Build the shards that are not already finished (resumable; `prepare_out` for a folder made with
+    another config). Returns counts."""
+    out_dir = Path(out_dir)
+    todo = prepare_out(cfg, out_dir, shards, overwrite)
     done = len(shards) - len(todo)
     if workers <= 1:
         for k, i in enumerate(todo):
@@ -252,7 +497,8 @@ def generate_dataset(cfg: DatasetConfig, out_dir: Path, shards: list[int], worke
                 progress(k + 1, len(todo))
     else:
         from concurrent.futures import ProcessPoolExecutor, as_completed
-        with ProcessPoolExecutor(workers) as ex:
+        with ProcessPoolExecutor(workers, initializer=_die_with_parent,
+                                 initargs=(os.getpid(),)) as ex:
             futures = [ex.submit(build_shard, cfg, i, out_dir) for i in todo]
             for k, fut in enumerate(as_completed(futures)):
                 fut.result()

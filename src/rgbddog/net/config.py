@@ -48,12 +48,23 @@ class HourglassConfig:
                                offset_range_mm=1000.0)
 
     @staticmethod
+    def _configs() -> dict:
+        return {"paper": HourglassConfig(), "cpu_small": HourglassConfig.cpu_small(),
+                "cpu_medium": replace(HourglassConfig.cpu_small(), features=128)}
+
+    @staticmethod
     def named(name: str) -> "HourglassConfig":
-        configs = {"paper": HourglassConfig(), "cpu_small": HourglassConfig.cpu_small(),
-                   "cpu_medium": replace(HourglassConfig.cpu_small(), features=128)}
+        configs = HourglassConfig._configs()
         if name not in configs:
             raise InputError(f"unknown model config '{name}'; choose from {', '.join(configs)}")
         return configs[name]
+
+    @staticmethod
+    def name_of(config: "HourglassConfig | dict") -> str | None:
+        """The name `named` gives this config (a dataclass or its asdict, e.g. from a checkpoint), or None."""
+        from dataclasses import asdict
+        d = asdict(config) if isinstance(config, HourglassConfig) else dict(config)
+        return next((n for n, c in HourglassConfig._configs().items() if asdict(c) == d), None)
 
     @property
     def heatmap_size(self) -> int:
@@ -83,6 +94,8 @@ class TrainConfig:
     val_samples: int = field(default=400, metadata={"help": "Validation samples (at most)."})
     ckpt_minutes: float = field(default=3.0, metadata={
         "help": "Write RUN/ckpt.pt this often (minutes), and at the end."})
+    ckpt_steps: int = field(default=0, metadata={
+        "help": "> 0: also write RUN/ckpt.pt every this many steps (0 = by --ckpt-minutes only)."})
     minutes: float = field(default=0.0, metadata={
         "help": "> 0: stop (with a checkpoint) after this long; rerun to go on (0 = no limit)."})
     stop_at_step: int = field(default=0, metadata={
@@ -121,6 +134,7 @@ class TrainConfig:
                  f"{self.val_every_kth_shard}; 1 would leave no shard for training)")
         _require(self.val_samples >= 1, f"--val-samples must be 1 or more (got {self.val_samples})")
         _require(self.ckpt_minutes >= 0, f"--ckpt-minutes must be 0 or more (got {self.ckpt_minutes})")
+        _require(self.ckpt_steps >= 0, f"--ckpt-steps must be 0 (off) or more (got {self.ckpt_steps})")
         _require(self.minutes >= 0, f"--minutes must be 0 (no limit) or more (got {self.minutes})")
         _require(self.stop_at_step >= 0, f"--stop-at-step must be 0 (no stop) or more (got {self.stop_at_step})")
         _require(self.coord_weight >= 0 and math.isfinite(self.coord_weight),

@@ -6,9 +6,12 @@ one explicit loop).
 
 - Options: `net.config.TrainConfig` (one `rgbddog train` option per field; `TrainConfig.validate`).
 
-- Resumable: RUN_DIR/ckpt.pt (weights, optimiser, step; written atomically every `ckpt_minutes`
-  and at the end) is picked up by a rerun with the same RUN_DIR; the batch order and the
-  augmentation are functions of (seed, step), so a resumed run sees what the killed one would have.
+- Resumable: RUN_DIR/ckpt.pt (weights, optimiser, step; written atomically every `ckpt_minutes`,
+  every `ckpt_steps` steps if set, and at the end) is picked up by a rerun with the same RUN_DIR; the
+  batch order and the augmentation are functions of (seed, step), so a resumed run sees what the killed
+  one would have. A checkpoint of another `--model` is refused with the model to use.
+- One run per RUN_DIR: RUN_DIR/train.lock (pid and host) refuses a second run while the first lives;
+  a killed run's lock is taken over.
 - Progress on stderr: step, loss, images/s, and the validation PA-MPJPE / PCK every `eval_every`.
 - RUN_DIR/log.jsonl: one line per evaluation (step, hours, loss, metrics): accuracy against time.
 - Augmentation (batched, torch): scale/shift of the crop, left/right mirroring, depth noise and
@@ -150,9 +153,49 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
     mcfg = HourglassConfig.named(cfg.model)
     out = Path(cfg.out)
 
+    # a second run into the same folder is refused at once (not after loading the data); under torchrun
+    # rank 0 holds the lock for all ranks
+    lock = _RunLock(out) if rank == 0 else None
+    try:
+        ck = _read_checkpoint(out / "ckpt.pt", cfg, mcfg)
+        train_set, val_set, N = _load_data(cfg, mcfg, rank, log)
+        return _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck)
+    finally:
+        if lock is not None:
+            lock.release()
+        if world > 1:
+            torch.distributed.destroy_process_group()
+
+
+def _read_checkpoint(path: Path, cfg: TrainConfig, mcfg: HourglassConfig) -> dict | None:
+    """RUN/ckpt.pt as a dict (None when there is none); a one-line InputError when it does not load, or
+    was made with another model config (which is not corruption: the message names the right --model)."""
+    if not path.is_file():
+        return None
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001
+        raise InputError(f"checkpoint '{path}' is corrupt ({type(e).__name__}): delete it to start over") from None
+    if not isinstance(ck, dict):
+        raise InputError(f"checkpoint '{path}' is corrupt (not a training checkpoint): delete it to start over")
+    made_with = ck.get("model_config")
+    if isinstance(made_with, dict) and made_with != asdict(mcfg):
+        name = HourglassConfig.name_of(made_with)
+        raise InputError(f"checkpoint in '{path.parent}' was made with model {name or '(a config with no name)'}, "
+                         f"not {cfg.model}: " + (f"use --model {name} to resume, " if name else "")
+                         + "or a new --out")
+    return ck
+
+
+def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
+    """The training split of cfg.data, less every k-th shard (validation), prepared for the model."""
     t_load = time.time()
     arrays = load_split(cfg.data, "train")
     val_mask = arrays["shard"] % cfg.val_every_kth_shard == 0
+    n_shards = len(np.unique(arrays["shard"]))
+    if n_shards == 1:                          # k cannot help: a lone shard is always the validation shard
+        raise InputError(f"the dataset in '{cfg.data}' has 1 shard with training samples, used for validation: "
+                         "generate at least 2 (more dogs, motions, or \"mirror\": true in its config)")
     if val_mask.all() or not val_mask.any():
         raise InputError(f"--val-every-kth-shard {cfg.val_every_kth_shard} leaves {int((~val_mask).sum())} training "
                          f"and {int(val_mask.sum())} validation samples in '{cfg.data}': choose k so both have some")
@@ -165,7 +208,10 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
     if rank == 0:
         log(f"data: {N} training / {len(val_set.inputs)} validation samples ({time.time() - t_load:.0f} s to load)")
 
-    out.mkdir(parents=True, exist_ok=True)
+    return train_set, val_set, N
+
+
+def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) -> Path:
     model = StackedHourglass(mcfg).to(device, memory_format=torch.channels_last)
     use_bf16 = cfg.bf16 and fast_bf16(device)
     if cfg.optimizer == "rmsprop":
@@ -174,9 +220,8 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     ckpt_path = out / "ckpt.pt"
     step, elapsed = 0, 0.0
-    if ckpt_path.is_file():
+    if ck is not None:
         try:
-            ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
             model.load_state_dict(ck["model"])
             opt.load_state_dict(ck["optim"])
             step, elapsed = int(ck["step"]), float(ck["elapsed_s"])
@@ -244,7 +289,7 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
                 f"  ({hours:.2f} h)")
             with open(out / "log.jsonl", "a") as f:
                 f.write(json.dumps({"step": step, "hours": round(hours, 4), "loss": loss_avg, **v}) + "\n")
-        if time.time() - last_ckpt > cfg.ckpt_minutes * 60:
+        if time.time() - last_ckpt > cfg.ckpt_minutes * 60 or (cfg.ckpt_steps and step % cfg.ckpt_steps == 0):
             _save_checkpoint(ckpt_path, model, opt, step, cfg, elapsed + time.time() - t0)
             last_ckpt = time.time()
     if rank == 0:
@@ -253,9 +298,65 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
                 "train_samples": N, "train_config": asdict(cfg)}
         save_model(model, out / "model.safetensors", card)
         log(f"saved {out / 'model.safetensors'} at step {step}")
-    if world > 1:
-        torch.distributed.destroy_process_group()
     return out / "model.safetensors"
+
+
+class _RunLock:
+    """RUN/train.lock: the pid and host of the run training into RUN (O_EXCL). A second run into the same
+    folder is refused while that process lives; a dead one's lock (kill -9) is taken over. A lock from
+    another host cannot be checked and is refused with the way out (remove it)."""
+
+    def __init__(self, out: Path):
+        import socket
+        self.path = Path(out) / "train.lock"
+        self.made_out = not Path(out).exists()
+        Path(out).mkdir(parents=True, exist_ok=True)
+        me = f"{os.getpid()} {socket.gethostname()}"
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                pid, host = self._holder()
+                if pid and host and host != socket.gethostname():
+                    raise InputError(f"'{self.path}' says a run on {host} (pid {pid}) is training into '{out}': wait "
+                                     f"for it, or remove the lock if no such run exists, or choose another --out") from None
+                if pid and _pid_alive(pid):
+                    raise InputError(f"another training run (pid {pid}) is writing '{out}': wait for it, or choose "
+                                     "another --out") from None
+                self.path.unlink(missing_ok=True)          # stale: its run died
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(me)
+            return
+        raise InputError(f"cannot lock '{out}' ({self.path}): remove it if no training run is writing there")
+
+    def _holder(self) -> tuple[int, str]:
+        """(pid, host) in the lock; a lock just created may not hold them yet: read again for a moment."""
+        for _ in range(10):
+            try:
+                pid_s, _, host = self.path.read_text().strip().partition(" ")
+                return int(pid_s), host
+            except (OSError, ValueError):
+                time.sleep(0.1)
+        return 0, ""
+
+    def release(self):
+        self.path.unlink(missing_ok=True)
+        out = self.path.parent
+        if self.made_out and out.is_dir() and not any(out.iterdir()):    # nothing written: leave no folder
+            out.rmdir()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
 
 
 def _batch_indices(first: int, batch: int, n: int, seed: int) -> np.ndarray:
