@@ -44,13 +44,16 @@ def atomic_savez(path: str | os.PathLike, **arrays) -> Path:
 MARKER = "rgbddog.json"
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this pid runs on this machine (for lock and temp files of dead runs)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:                 # someone else's live process
         return True
+    except OSError:
+        return False
     return True
 
 
@@ -72,7 +75,7 @@ def _take_lock(out: Path) -> Path:
                 pid = int(lock.read_text().strip() or 0)
             except (OSError, ValueError):
                 pid = 0
-            if pid and _pid_alive(pid):
+            if pid and pid_alive(pid):
                 raise InputError(f"another rgbddog run (pid {pid}) is writing '{out}': wait for it, or choose "
                                  f"another --out (remove {lock} if no such run exists)") from None
             lock.unlink(missing_ok=True)           # stale: its run died

@@ -37,7 +37,7 @@ from ..body.dog import make_dog
 from ..body.params import load_params, random_params
 from ..camera import SENSORS, Intrinsics, orbit_pose
 from ..errors import InputError
-from ..files import atomic_write_text
+from ..files import atomic_write_text, pid_alive
 from ..motion.generate import ACTIONS, ActionSpec, generate
 from ..motion.poseset import mirror_motion
 from ..render import NOISE_MODELS
@@ -368,16 +368,6 @@ def temp_name(final_name: str, pid: int | None = None, host: str | None = None) 
 _TEMP = re.compile(r"^\.shard_(\d+)\.h5\.(\d+)(?:\.(.+))?\.tmp$")
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:              # someone else's live process
-        return True
-    except OSError:
-        return False
-    return True
 
 
 def _stale_temp(name: str, ours: set[int]) -> bool:
@@ -388,7 +378,7 @@ def _stale_temp(name: str, ours: set[int]) -> bool:
         return False
     index, pid, host = int(m.group(1)), int(m.group(2)), m.group(3)
     if host is None or host == socket.gethostname():     # no host: an older version's name, written here
-        return not _pid_alive(pid)
+        return not pid_alive(pid)
     return index in ours
 
 

@@ -34,6 +34,7 @@ from ..body.skeleton import MIRROR
 from ..data.dataset import load_split
 from ..data.targets import CropTransform, depth_input, heatmaps, normalise_joints, reference_depth
 from ..errors import InputError
+from ..files import pid_alive
 from ..eval.metrics import metrics_3d
 from .infer import fast_bf16, joints_to_camera, predict_joints, zoom_crops
 from .config import HourglassConfig, TrainConfig
@@ -320,7 +321,7 @@ class _RunLock:
                 if pid and host and host != socket.gethostname():
                     raise InputError(f"'{self.path}' says a run on {host} (pid {pid}) is training into '{out}': wait "
                                      f"for it, or remove the lock if no such run exists, or choose another --out") from None
-                if pid and _pid_alive(pid):
+                if pid and pid_alive(pid):
                     raise InputError(f"another training run (pid {pid}) is writing '{out}': wait for it, or choose "
                                      "another --out") from None
                 self.path.unlink(missing_ok=True)          # stale: its run died
@@ -347,16 +348,6 @@ class _RunLock:
             out.rmdir()
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    except OSError:
-        return False
-    return True
 
 
 def _batch_indices(first: int, batch: int, n: int, seed: int) -> np.ndarray:
