@@ -411,3 +411,236 @@ def back_project(u, v, z, fx: float, fy: float, cx: float, cy: float) -> np.ndar
     along the optical axis) -> (..., 3) camera points: the inverse of `project`."""
     u, v, z = np.asarray(u), np.asarray(v), np.asarray(z)
     return np.stack(np.broadcast_arrays((u - cx) / fx * z, (v - cy) / fy * z, z), -1)
+
+
+# ---------------------------------------------------------------- the colour camera beside a depth camera
+
+#: Azure Kinect colour resolutions: (calibration image binned resolution, crop offset, output resolution), as
+#: the Azure Kinect SDK's transformation_get_mode_specific_color_camera_calibration converts the raw (4:3)
+#: colour calibration; the 16:9 modes are the 4:3 image cropped top and bottom
+AZURE_COLOR_MODES = {
+    "720P": ((1280, 960), (0, 120), (1280, 720)),
+    "1080P": ((1920, 1440), (0, 180), (1920, 1080)),
+    "1440P": ((2560, 1920), (0, 240), (2560, 1440)),
+    "1536P": ((2048, 1536), (0, 0), (2048, 1536)),
+    "2160P": ((3840, 2880), (0, 360), (3840, 2160)),
+    "3072P": ((4096, 3072), (0, 0), (4096, 3072)),
+}
+#: the farthest a colour camera may sit from its depth camera (m): sensors are centimetres apart, a rig of
+#: separate cameras a metre or two; more is a translation in millimetres taken for metres
+MAX_BASELINE_M = 2.0
+
+
+@dataclass(frozen=True)
+class ColorCamera:
+    """A colour camera registered to a depth camera. cam: its pinhole intrinsics (pixels of the colour
+    image as stored); distortion: its lens (None: pinhole), applied when projecting into it (colour
+    images are never undistorted); R (9 numbers, row-major) and t (3, metres): the rigid map from the
+    depth camera's frame to the colour camera's, p_color = R @ p_depth + t (OpenCV axes both)."""
+    cam: Intrinsics
+    distortion: Distortion | None
+    R: tuple
+    t: tuple
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return np.asarray(self.R, dtype=np.float64).reshape(3, 3)
+
+    @property
+    def translation(self) -> np.ndarray:
+        return np.asarray(self.t, dtype=np.float64)
+
+
+def rigid_transform(R, t, where: str = "colour camera") -> tuple[tuple, tuple]:
+    """A rotation (3x3 or 9 numbers, row-major) and a translation (3 numbers, metres) -> (R, t) as tuples,
+    checked: finite, R a rotation (orthonormal, det +1, to 1e-3), |t| <= MAX_BASELINE_M."""
+    try:
+        r = np.asarray(R, dtype=np.float64).reshape(3, 3)
+        tt = np.asarray(t, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: the depth-to-colour rotation must be 3x3 (or 9 numbers) and the translation "
+                         f"3 numbers in metres, got {R!r} and {t!r}") from None
+    if not (np.isfinite(r).all() and np.isfinite(tt).all()):
+        raise InputError(f"{where}: the depth-to-colour rotation and translation must be finite numbers")
+    if np.abs(r @ r.T - np.eye(3)).max() > 1e-3 or np.linalg.det(r) < 0:
+        raise InputError(f"{where}: the depth-to-colour rotation {r.round(4).tolist()} is not a rotation matrix "
+                         "(orthonormal, determinant +1); give it row-major")
+    if np.linalg.norm(tt) > MAX_BASELINE_M:
+        raise InputError(f"{where}: the colour camera is {np.linalg.norm(tt):.3g} m from the depth camera "
+                         f"(more than {MAX_BASELINE_M:g} m): the translation must be metres (millimetres / 1000)")
+    return tuple(float(x) for x in r.reshape(-1)), tuple(float(x) for x in tt)
+
+
+def compose_rigid(R_ab, t_ab, R_bc, t_bc) -> tuple[np.ndarray, np.ndarray]:
+    """a -> b then b -> c (p_b = R_ab p_a + t_ab, ...) -> a -> c as (R (3, 3), t (3,))."""
+    R_ab, R_bc = np.asarray(R_ab, float).reshape(3, 3), np.asarray(R_bc, float).reshape(3, 3)
+    return R_bc @ R_ab, R_bc @ np.asarray(t_ab, float).reshape(3) + np.asarray(t_bc, float).reshape(3)
+
+
+def invert_rigid(R, t) -> tuple[np.ndarray, np.ndarray]:
+    """p_b = R p_a + t -> the map b -> a as (R.T, -R.T t)."""
+    R = np.asarray(R, float).reshape(3, 3)
+    return R.T, -R.T @ np.asarray(t, float).reshape(3)
+
+
+def _azure_camera_entry(cams, locations):
+    for c in cams:
+        if isinstance(c, dict) and (c.get("Location") in locations or c.get("Purpose") in locations):
+            return c
+    return None
+
+
+def _azure_rt(entry, where) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        rt = entry["Rt"]
+        return (np.asarray([float(x) for x in rt["Rotation"]]).reshape(3, 3),
+                np.asarray([float(x) for x in rt["Translation"]]).reshape(3))
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{where}: a camera has no Rt (Rotation: 9 numbers, Translation: 3 numbers in metres)") from None
+
+
+def azure_color_camera(calibration, color_size: tuple[int, int],
+                       where: str = "Azure Kinect calibration") -> ColorCamera:
+    """Azure Kinect calibration JSON (text or parsed) -> the colour camera (Location
+    CALIBRATION_CameraLocationPV0) for colour images of color_size (W, H), registered to the depth camera
+    (CALIBRATION_CameraLocationD0). As the SDK does: the raw colour intrinsics are normalised by the 4:3
+    sensor (a legacy 16:9 calibration is first taken to 4:3), scaled to the resolution's binned image,
+    shifted by its crop offset and by -0.5 px (AZURE_COLOR_MODES); ModelParameters as for the depth camera
+    (`azure_depth_camera`). Each camera's Rt is world -> camera in metres, so depth -> colour is
+    Rt_colour o Rt_depth^-1."""
+    if isinstance(calibration, (str, bytes)):
+        try:
+            calibration = json.loads(calibration)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise InputError(f"{where} is not valid JSON") from None
+    try:
+        cams = calibration["CalibrationInformation"]["Cameras"]
+    except (KeyError, TypeError):
+        raise InputError(f"{where}: no CalibrationInformation.Cameras list") from None
+    depth = _azure_camera_entry(cams, ("CALIBRATION_CameraLocationD0", "CALIBRATION_CameraPurposeDepth"))
+    color = _azure_camera_entry(cams, ("CALIBRATION_CameraLocationPV0", "CALIBRATION_CameraPurposePhotoVideo"))
+    if depth is None or color is None:
+        raise InputError(f"{where}: needs the depth camera (CALIBRATION_CameraLocationD0) and the colour camera "
+                         "(CALIBRATION_CameraLocationPV0); pass --color-camera FILE")
+    try:
+        p = [float(x) for x in color["Intrinsics"]["ModelParameters"]]
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{where}: the colour camera has no Intrinsics.ModelParameters") from None
+    if len(p) < 14:
+        raise InputError(f"{where}: the colour camera has {len(p)} ModelParameters, expected 14 "
+                         "(cx, cy, fx, fy, k1..k6, codx, cody, p2, p1)")
+    mode = next((m for m, (_, _, out) in AZURE_COLOR_MODES.items() if tuple(out) == tuple(color_size)), None)
+    if mode is None:
+        raise InputError(f"{where}: colour images of {color_size[0]}x{color_size[1]} are no Azure Kinect colour "
+                         f"resolution ({', '.join(f'{o[0]}x{o[1]}' for _, _, o in AZURE_COLOR_MODES.values())})")
+    cx, cy, fx, fy = p[:4]
+    sw, sh = color.get("SensorWidth", 4096), color.get("SensorHeight", 3072)
+    if int(sw) * 9 // 16 == int(sh):                    # a legacy 16:9 calibration: to the 4:3 image it crops
+        cy, fy = (cy * 2304 + 384) / 3072, fy * 2304 / 3072
+    (bw, bh), (ox, oy), (w, h) = AZURE_COLOR_MODES[mode]
+    cam = Intrinsics(w, h, fx * bw, fy * bh, cx * bw - ox - 0.5, cy * bh - oy - 0.5).validate()
+    k1, k2, k3, k4, k5, k6, _codx, _cody, p2, p1 = p[4:14]
+    radius = color.get("MetricRadius", p[14] if len(p) > 14 else None)
+    radius = float(radius) if radius and float(radius) > 0 else None
+    dist = make_distortion("opencv", [k1, k2, p1, p2, k3, k4, k5, k6], radius, where)
+    R, t = compose_rigid(*invert_rigid(*_azure_rt(depth, where)), *_azure_rt(color, where))
+    return ColorCamera(cam, dist, *rigid_transform(R, t, where))
+
+
+def _text_camera_dict(path: Path, where: str) -> dict:
+    """A JSON or YAML file (PyYAML) -> dict, or a one-line InputError."""
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError):
+        raise InputError(f"{where} is not a readable text file (JSON or YAML)") from None
+    if text.lstrip().startswith(("{", "[")):
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError:
+            raise InputError(f"{where} is not valid JSON") from None
+    else:
+        d = _yaml(text, path, where)
+        if d is None or isinstance(d, str):
+            raise InputError(f"{where} is neither JSON nor YAML that PyYAML reads (pip install pyyaml)")
+    if not isinstance(d, dict):
+        raise InputError(f"{where} is not a colour camera file (a JSON/YAML mapping)")
+    return d
+
+
+def load_color_camera(spec, color_size: tuple[int, int] | None = None) -> ColorCamera:
+    """A colour camera (docs/rgb_masks.md): a ColorCamera, a dict or a JSON/YAML file that is either an
+    Azure Kinect calibration.json (the colour camera of color_size (W, H), registered to the depth camera)
+    or a camera (any JSON/YAML layout `load_camera_model` reads: rgbddog JSON, Open3D, ROS camera_info;
+    distortion as `distortion_model` + `distortion_coefficients` or `D`) with `R_depth_to_color` (3x3
+    or 9 numbers, row-major) and `t_depth_to_color` (3 numbers, metres): p_color = R p_depth + t.
+    color_size: the colour images' size, checked against the camera's."""
+    if isinstance(spec, ColorCamera):
+        cc = spec
+    else:
+        where = "colour camera"
+        if isinstance(spec, dict):
+            d = spec
+        else:
+            path = Path(str(spec))
+            where = f"colour camera file '{spec}'"
+            if not path.is_file():
+                raise InputError(f"{where} not found (a JSON/YAML camera with R_depth_to_color, t_depth_to_color, "
+                                 "or an Azure Kinect calibration.json)")
+            d = _text_camera_dict(path, where)
+        if "CalibrationInformation" in d:
+            if color_size is None:
+                raise InputError(f"{where}: an Azure Kinect calibration needs the colour image size to pick its mode")
+            return azure_color_camera(d, color_size, where)
+        if "R_depth_to_color" not in d or "t_depth_to_color" not in d:
+            raise InputError(f"{where}: needs R_depth_to_color (3x3, row-major) and t_depth_to_color (3 numbers, "
+                             "metres) beside the intrinsics, or pass an Azure Kinect calibration.json")
+        cam, dist = _camera_from_dict(d, where, color_size)
+        if dist is None and ("distortion_coefficients" in d or "D" in d):
+            dist = make_distortion(d.get("distortion_model"),
+                                   _matrix_data(d.get("distortion_coefficients", d.get("D"))), None, where)
+        cc = ColorCamera(cam, dist, *rigid_transform(d["R_depth_to_color"], d["t_depth_to_color"], where))
+    if color_size is not None and tuple(color_size) != (cc.cam.width, cc.cam.height):
+        raise InputError(f"colour images are {color_size[0]}x{color_size[1]} but the colour camera is "
+                         f"{cc.cam.width}x{cc.cam.height}: pass the colour camera of this resolution (--color-camera)")
+    return cc
+
+
+def depth_rays(cam: Intrinsics) -> np.ndarray:
+    """(H, W, 2) normalised image coordinates (x/z, y/z) of each pixel of a pinhole depth camera: a depth
+    pixel at z metres is the camera point z * (x, y, 1)."""
+    v, u = np.mgrid[0:cam.height, 0:cam.width].astype(np.float64)
+    return np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy], -1)
+
+
+def depth_to_color(depth_m: np.ndarray, cam: Intrinsics, color: ColorCamera,
+                   rays: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where each depth reading lands in the colour image. depth_m (H, W) metres (0 = no reading) of the
+    pinhole depth camera `cam`; rays: `depth_rays(cam)` when computed once per recording. Each reading is
+    back-projected (metres, OpenCV axes), moved into the colour camera (R, t), projected with its
+    intrinsics and lens distortion and rounded to the nearest colour pixel. -> (pixels (N,) flat indices
+    into the (H_depth, W_depth) image of the readings that land inside the colour image, their colour pixel
+    flat indices (N,) into (H_color, W_color), their depth along the colour camera's axis (N,) metres).
+    Points behind the colour camera, off its image or beyond its calibration's metric radius are left out."""
+    rays = depth_rays(cam) if rays is None else rays
+    z = np.asarray(depth_m, dtype=np.float64).reshape(-1)
+    pix = np.flatnonzero(np.isfinite(z) & (z > 0))
+    z = z[pix]
+    xd, yd = rays[..., 0].reshape(-1)[pix] * z, rays[..., 1].reshape(-1)[pix] * z
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = color.rotation
+    t0, t1, t2 = color.translation
+    zc = r20 * xd + r21 * yd + r22 * z + t2           # written out: a BLAS (N, 3) @ (3, 3) is slower here
+    front = zc > 1e-6
+    pix, xd, yd, z, zc = pix[front], xd[front], yd[front], z[front], zc[front]
+    x = (r00 * xd + r01 * yd + r02 * z + t0) / zc
+    y = (r10 * xd + r11 * yd + r12 * z + t1) / zc
+    ok = np.ones(len(pix), bool)
+    d = color.distortion
+    if d is not None:
+        if d.max_radius is not None:
+            ok &= x * x + y * y <= d.max_radius ** 2
+        x, y = distort_normalised(x, y, d)
+    c = color.cam
+    uc = np.floor(c.fx * x + c.cx + 0.5)
+    vc = np.floor(c.fy * y + c.cy + 0.5)
+    ok &= np.isfinite(uc) & np.isfinite(vc) & (uc >= 0) & (uc < c.width) & (vc >= 0) & (vc < c.height)
+    return pix[ok], vc[ok].astype(np.int64) * c.width + uc[ok].astype(np.int64), zc[ok]

@@ -5,8 +5,9 @@ A folder holds `depth/NNNNNN.png` (16-bit, millimetres, 0 = no reading; also 16-
 .npy frames), optional `mask/NNNNNN.png` (dog = non-zero), `intrinsics.json` (width, height, fx, fy,
 cx, cy, optionally `fps`, the recording's frame rate, and for rendered recordings the camera pose
 world -> camera; or any camera file `camera.load_camera_model` reads) and, for rendered recordings,
-`gt.csv` (`io.joints_csv`). The frame number of a file is the last group of digits in its name
-(`000123.png`, `00_00000123.png` as in the RGBD-Dog dataset). Depth is uint16 millimetres as read
+`gt.csv` (`io.joints_csv`); for RGB masks, `color/NNNNNN.png|jpg` (the colour image of each frame) and
+`color_camera.json` (`camera.load_color_camera`; docs/rgb_masks.md). The frame number of a file is the
+last group of digits in its name (`000123.png`, `00_00000123.png` as in the RGBD-Dog dataset). Depth is uint16 millimetres as read
 (`sensors.depth_to_mm`), metres in the pipeline. Formats and options: docs/recordings.md.
 """
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import Intrinsics, load_camera_model
+from ..camera import Intrinsics, load_camera_model, load_color_camera
 from ..errors import InputError
 from ..files import atomic_write, atomic_write_text
 from .sensors import BagSource, Frame, FrameSource, MkvSource, check_depth_scale, depth_to_mm  # noqa: F401
@@ -33,6 +34,7 @@ class FrameFile:
     frame: int
     depth: Path
     mask: Path | None
+    color: Path | None = None
 
 
 def frame_number(path: Path) -> int:
@@ -167,6 +169,48 @@ def read_mask_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
     return arr > 0
 
 
+#: colour image types of a recording folder's color/ (8-bit RGB, RGBA or grey)
+COLOR_SUFFIXES = (".png", ".jpg", ".jpeg")
+#: the file a recording folder's colour camera is read from (`camera.load_color_camera`)
+COLOR_CAMERA_FILE = "color_camera.json"
+
+
+def read_color_file(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """One colour image (8-bit PNG or JPEG: RGB, RGBA, grey, palette) -> (H, W, 3) uint8 RGB. size (W, H): the
+    size it must have, checked from the header before decoding (PIL's decompression-bomb guard applies)."""
+    from PIL import Image
+    try:
+        with Image.open(path) as im:
+            if size is not None and im.size != tuple(size):
+                raise InputError(f"colour image '{path.name}' is {im.size[0]}x{im.size[1]} but the colour camera "
+                                 f"is {size[0]}x{size[1]}")
+            if im.mode not in ("RGB", "RGBA", "L", "P", "LA", "CMYK", "YCbCr"):
+                raise InputError(f"colour image '{path.name}' is mode {im.mode}: colour images must be 8-bit")
+            return np.asarray(im.convert("RGB"))
+    except InputError:
+        raise
+    except _image_errors() as e:
+        raise InputError(f"colour image '{path}' is not a readable image ({e.__class__.__name__})") from None
+
+
+def _color_files(color_dir: Path, camera: str | None) -> dict[int, Path]:
+    """color/ -> {frame number: file}; two files of one frame number are a one-line InputError."""
+    out: dict[int, Path] = {}
+    if not color_dir.is_dir():
+        return out
+    for f in sorted(color_dir.iterdir()):
+        if f.suffix.lower() not in COLOR_SUFFIXES or not f.is_file() or f.name.startswith("."):
+            continue
+        if camera is not None and not f.name.startswith(camera):
+            continue
+        k = frame_number(f)
+        if k in out:
+            raise InputError(f"'{out[k].name}' and '{f.name}' are both frame {k} in '{color_dir}': keep one colour "
+                             "file per frame (or pass --camera PREFIX)")
+        out[k] = f
+    return out
+
+
 def _mask_for(mask_dir: Path, depth: Path) -> Path | None:
     """The mask of a depth file: mask/ the same name, else mask/ the same stem .png."""
     for m in (mask_dir / depth.name, mask_dir / (depth.stem + ".png")):
@@ -252,40 +296,75 @@ class FolderSource(FrameSource):
     """A recording folder (`list_frames`) or one depth file as a FrameSource. Units: depth_scale, else
     millimetres for integer files and metres for float files, checked for a plausible median depth
     (`sensors.check_depth_units`) since the files do not say. Lens distortion: the camera file's, if any.
-    fps: the folder's intrinsics.json (`recording_fps`)."""
+    fps: the folder's intrinsics.json (`recording_fps`). color: also read color/NNNNNN.png|jpg (by frame
+    number; a frame without one has color None) with the colour camera color_camera, else the folder's
+    color_camera.json, else its intrinsics.json when that is an Azure Kinect calibration.json."""
 
-    def __init__(self, path: Path, intrinsics=None, depth_scale: float | None = None, camera: str | None = None):
+    def __init__(self, path: Path, intrinsics=None, depth_scale: float | None = None, camera: str | None = None,
+                 color: bool = False, color_camera=None):
         cam, dist, self.files = _list_frames(Path(path), intrinsics, camera)
+        cc = self._color_setup(Path(path), camera, color_camera) if color else None
         super().__init__(path, cam, dist, recording_fps(path), len(self.files), depth_scale,
-                         check_units=depth_scale is None)
+                         check_units=depth_scale is None, color_camera=cc)
+
+    def _color_setup(self, p: Path, camera: str | None, color_camera):
+        """Pairs each frame with its colour file -> the colour camera."""
+        root = p if p.is_dir() else (p.parent.parent if p.parent.name == "depth" else p.parent)
+        color_dir = root / "color"
+        colors = _color_files(color_dir, camera)
+        if not colors:
+            raise InputError(f"no colour images in '{color_dir}' (expected {color_dir}/NNNNNN.png or .jpg beside "
+                             "depth/): RGB masks need the colour stream")
+        self.files = [FrameFile(f.frame, f.depth, f.mask, colors.get(f.frame)) for f in self.files]
+        spec = color_camera
+        if spec is None and (root / COLOR_CAMERA_FILE).is_file():
+            spec = root / COLOR_CAMERA_FILE
+        if spec is None and (root / "intrinsics.json").is_file() and \
+                "CalibrationInformation" in (root / "intrinsics.json").read_text(errors="replace"):
+            spec = root / "intrinsics.json"
+        if spec is None:
+            raise InputError(f"no colour camera for '{color_dir}': write {root / COLOR_CAMERA_FILE} (intrinsics with "
+                             "R_depth_to_color, t_depth_to_color) or pass --color-camera FILE")
+        first = next(iter(colors.values()))
+        size = _peek_size(first)
+        return load_color_camera(spec if not isinstance(spec, Path) else str(spec), size)
 
     def _items(self):
         size = (self.cam.width, self.cam.height)
+        csize = None if self.color_camera is None else (self.color_camera.cam.width, self.color_camera.cam.height)
         for f in self.files:
-            yield f.frame, None, (lambda f=f: self._read(f, size))
+            yield f.frame, None, (lambda f=f: self._read(f, size, csize))
 
     @staticmethod
-    def _read(f: FrameFile, size):
+    def _read(f: FrameFile, size, color_size=None):
         d = read_depth_file(f.depth, size)
-        return d, (read_mask_png(f.mask, d.shape) if f.mask else None)
+        mask = read_mask_png(f.mask, d.shape) if f.mask else None
+        if color_size is None:
+            return d, mask
+        return d, mask, (read_color_file(f.color, color_size) if f.color else None)
 
 
 def open_recording(path: str | Path, intrinsics=None, depth_scale: float | None = None,
-                   camera: str | None = None) -> FrameSource:
+                   camera: str | None = None, color: bool = False, color_camera=None) -> FrameSource:
     """A recording -> a FrameSource that reads its frames one at a time: a folder (DIR/depth/*.png|tif|npy,
     DIR/mask/, DIR/intrinsics.json, or a flat folder of depth files), one depth file, an Azure Kinect .mkv
     or a RealSense .bag (those two need pip install 'rgbddog[sensors]'). intrinsics: a camera for
     `camera.load_camera_model`, overriding the recording's own; depth_scale: metres per depth unit in the
     files (default: the format's, millimetres for integer images); camera: for a folder, the file-name
-    prefix of one camera's frames ('cam0'); for a .bag, text in the depth topic's name. docs/recordings.md."""
+    prefix of one camera's frames ('cam0'); for a .bag, text in the depth topic's name. docs/recordings.md.
+    color: also read each frame's colour image (`Frame.color`) and the colour camera (`src.color_camera`)
+    that registers it to the depth; color_camera: a colour camera file (`camera.load_color_camera`)
+    overriding the recording's own. docs/rgb_masks.md."""
     p = Path(path)
     scale = check_depth_scale(depth_scale)
     suffix = p.suffix.lower()
+    if color_camera is not None and not color:
+        raise InputError("a colour camera was given without colour: it is used with an RGB model (--rgb-model)")
     if p.is_file() and suffix == ".mkv":
-        return MkvSource(p, intrinsics, scale)
+        return MkvSource(p, intrinsics, scale, color, color_camera)
     if p.is_file() and suffix == ".bag":
-        return BagSource(p, intrinsics, scale, camera)
-    return FolderSource(p, intrinsics, scale, camera)
+        return BagSource(p, intrinsics, scale, camera, color, color_camera)
+    return FolderSource(p, intrinsics, scale, camera, color, color_camera)
 
 
 @dataclass(frozen=True)
