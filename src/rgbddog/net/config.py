@@ -143,10 +143,20 @@ class TrainConfig:
         _require(self.init_from == "" or Path(self.init_from).is_file() or (Path(self.out) / "ckpt.pt").is_file(),
                  f"--init-from '{self.init_from}' is not a file: give a model.safetensors or ckpt.pt, or leave it out")
         _require(self.seed >= 0, f"--seed must be 0 or more (got {self.seed})")
-        _require(re.fullmatch(r"auto|cpu|mps|cuda(:\d+)?", self.device) is not None,
-                 f"--device '{self.device}' is not a device: use auto, cpu, cuda, cuda:N or mps")
+        check_device(self.device)
         _require(self.threads >= 0, f"--threads must be 0 (torch's default) or more (got {self.threads})")
         return self
+
+
+#: what --device takes (train and predict)
+DEVICE_PATTERN = r"auto|cpu|mps|cuda(:\d+)?"
+
+
+def check_device(device: str) -> str:
+    """A one-line InputError unless `device` is auto, cpu, cuda, cuda:N or mps; returns it."""
+    if not isinstance(device, str) or re.fullmatch(DEVICE_PATTERN, device) is None:
+        raise InputError(f"--device '{device}' is not a device: use auto, cpu, cuda, cuda:N or mps")
+    return device
 
 
 def _require(ok: bool, message: str):

@@ -38,6 +38,27 @@ class NetworkJoints:
     skipped: tuple              # ((frame, reason), ...)
 
 
+def resolve_device(device: str) -> str:
+    """'auto' -> cuda (cuda:LOCAL_RANK under torchrun) when torch sees a GPU, else cpu; an explicit device
+    is checked: cuda without a GPU, or mps without Metal, is a one-line InputError naming --device auto/cpu."""
+    import os
+    from .config import check_device
+    check_device(device)
+    if device == "auto":
+        return f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise InputError(f"--device {device}: torch sees no CUDA GPU here (a CPU build of torch, or no driver); "
+                             "use --device auto or cpu")
+        index = int(device.split(":")[1]) if ":" in device else 0
+        if index >= torch.cuda.device_count():
+            raise InputError(f"--device {device}: torch sees {torch.cuda.device_count()} GPU(s) (cuda:0 ...); "
+                             "pick one of them or use --device auto")
+    if device == "mps" and not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
+        raise InputError("--device mps: Metal is not available here; use --device auto or cpu")
+    return device
+
+
 def fast_bf16(device: str) -> bool:
     """Whether bf16 autocast pays on this device: CUDA with bf16, or a CPU with AMX / AVX512-BF16."""
     if device.startswith("cuda"):

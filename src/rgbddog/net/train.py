@@ -36,7 +36,7 @@ from ..data.targets import CropTransform, depth_input, heatmaps, normalise_joint
 from ..errors import InputError
 from ..files import pid_alive
 from ..eval.metrics import metrics_3d
-from .infer import fast_bf16, joints_to_camera, predict_joints, zoom_crops
+from .infer import fast_bf16, joints_to_camera, predict_joints, resolve_device, zoom_crops
 from .config import HourglassConfig, TrainConfig
 from .model import (StackedHourglass, load_model, save_model, stacked_coord_l1, stacked_mse,
                     widen_state)
@@ -144,10 +144,7 @@ def train(cfg: TrainConfig, log=lambda s: print(s, file=sys.stderr, flush=True))
     rank = int(os.environ.get("RANK", "0"))
     if world > 1:
         torch.distributed.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    if cfg.device == "auto":
-        device = f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu"
-    else:
-        device = cfg.device
+    device = resolve_device(cfg.device)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
