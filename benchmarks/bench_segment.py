@@ -1,7 +1,8 @@
 """Segmentation on cluttered synthetic scenes (render.clutter): mask IoU per method per scene, and
 optionally the pose error with automatic against true masks.
 
-    .venv/bin/python benchmarks/bench_segment.py [--frames 30] [--scenes open,person] [--pose]
+    .venv/bin/python benchmarks/bench_segment.py [--frames 30] [--scenes open,person] [--pose] [--degrade]
+                                                 [--no-roi]
 
 Scenes (render.clutter.SCENES): walking dogs of six breeds with walls, a room corner, a fence, a chair
 and a box, a person walking past, a dog walking into and out of view; Kinect v2 noise. Each method
@@ -11,8 +12,14 @@ Columns: IoU against the true silhouette (the dog pixels visible in the depth, r
 median and worst over the frames showing the dog (a frame without the dog counts 1 when the mask is
 empty too); IoU on the pixels with a depth reading (what the pipeline uses); kept: frames whose mask
 overlaps the dog by IoU > 0.5 out of the frames that show it (>= 200 pixels); wrong: frames with a
-mask but no dog; ms per frame. --pose: PA-MPJPE (head units, all joints) of rgbddog.predict
-(refine none, the shipped network) with the auto masks against the true masks, frames both kept.
+mask but no dog; ms per frame (wall clock) and CPU ms per frame (process time: what a shared machine
+does not inflate), after one warm-up frame (numba's compiled kernels load once per process); for auto,
+the whole-frame and region searches and the plane fits. --no-roi: every frame searched whole
+(`Segmenter(..., roi=False)`), for comparison. --pose: PA-MPJPE (head units, all joints) of
+rgbddog.predict (refine none, the shipped network) with the auto masks against the true masks, frames
+both kept. --degrade: the true masks degraded in controlled ways through the same network (eroded or
+dilated by 1 pixel, only the pixels with a reading; auto's mask with the true 1-pixel border added, or
+with its readings only, i.e. the crop box from the readings): what the network is sensitive to.
 """
 import argparse
 import time
@@ -31,12 +38,26 @@ def iou(a, b):
     return 1.0 if u == 0 else float((a & b).sum() / u)
 
 
-def run_method(scene, method):
-    seg = Segmenter(scene["cam"], method).prepare(spread_sample(scene["depth"]))
-    t0 = time.perf_counter()
+def run_method(scene, method, roi=True):
+    Segmenter(scene["cam"], method, roi=roi).prepare(spread_sample(scene["depth"])).mask(scene["depth"][0])
+    seg = Segmenter(scene["cam"], method, roi=roi).prepare(spread_sample(scene["depth"]))
+    t0, c0 = time.perf_counter(), time.process_time()
     masks = [seg.mask(d)[0] for d in scene["depth"]]
     ms = 1000 * (time.perf_counter() - t0) / len(masks)
-    return np.array(masks), ms, seg.resolved
+    cpu = 1000 * (time.process_time() - c0) / len(masks)
+    return np.array(masks), ms, cpu, seg
+
+
+def degraded(scene, auto_masks):
+    """name -> (F, H, W) masks: the true ones degraded in controlled ways, and auto's with the true border."""
+    from scipy import ndimage
+    true, read = scene["masks"], scene["depth"] > 0
+    border = np.array([t & ~ndimage.binary_erosion(t) for t in true])
+    return {"true eroded 1 px": np.array([ndimage.binary_erosion(t) for t in true]),
+            "true dilated 1 px": np.array([ndimage.binary_dilation(t) for t in true]),
+            "true, readings only": true & read,
+            "auto + true 1-px border": auto_masks | border,
+            "auto, readings only": auto_masks & read}
 
 
 def score(masks, scene):
@@ -71,6 +92,8 @@ def main():
     ap.add_argument("--scenes", default=",".join(SCENE_NAMES))
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--pose", action="store_true", help="also PA-MPJPE with auto vs true masks (slower)")
+    ap.add_argument("--degrade", action="store_true", help="with --pose: PA-MPJPE of degraded true masks")
+    ap.add_argument("--no-roi", action="store_true", help="search the whole frame every time")
     args = ap.parse_args()
     t_all = time.time()
     rows, pose_rows = [], []
@@ -81,12 +104,14 @@ def main():
               f"rendered in {time.time() - t0:.0f} s", flush=True)
         auto_masks = None
         for method in args.methods.split(","):
-            masks, ms, resolved = run_method(scene, method)
+            masks, ms, cpu, seg = run_method(scene, method, roi=not args.no_roi)
             s = score(masks, scene)
-            rows.append((name, method, resolved, s, ms))
-            print(f"  {method:<11} ({resolved}) IoU {s['iou']:.3f} (worst {s['worst']:.3f}), on readings "
-                  f"{s['iou_read']:.3f}, kept {s['kept']}/{s['shows']}, wrong {s['wrong']}, {ms:.0f} ms/frame",
-                  flush=True)
+            rows.append((name, method, seg.resolved, s, ms))
+            searches = (f", {seg.stats['full']} whole-frame / {seg.stats['region']} region searches, "
+                        f"{seg.stats['plane_fits']} plane fits") if method != "floor" else ""
+            print(f"  {method:<11} ({seg.resolved}) IoU {s['iou']:.3f} (worst {s['worst']:.3f}), on readings "
+                  f"{s['iou_read']:.3f}, kept {s['kept']}/{s['shows']}, wrong {s['wrong']}, {ms:.1f} ms/frame, "
+                  f"CPU {cpu:.1f} ms/frame{searches}", flush=True)
             if method == "auto":
                 auto_masks = masks
         if args.pose and auto_masks is not None:
@@ -98,6 +123,10 @@ def main():
             pose_rows.append((name, e_true2, e_auto, len(ka)))
             print(f"  PA-MPJPE (head units): true masks {e_true2:.3f}, auto masks {e_auto:.3f} "
                   f"({100 * (e_auto / e_true2 - 1):+.1f}%) over {len(ka)} frames", flush=True)
+            if args.degrade:
+                for what, m in degraded(scene, auto_masks).items():
+                    e, _ = pa_mpjpe(scene, m, ka)
+                    print(f"    {what:<24} {e:.3f} ({100 * (e / e_true2 - 1):+.1f}%)", flush=True)
     print("\n| scene | " + " | ".join(args.methods.split(",")) + " |")
     print("|---|" + "---|" * len(args.methods.split(",")))
     for name in args.scenes.split(","):

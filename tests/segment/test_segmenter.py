@@ -115,3 +115,98 @@ def test_segment_cli_writes_masks_summary_and_skipped(tmp_path, in_out):
         main(["segment", str(rec), "--out", str(out)])
     main(["segment", str(rec), "--out", str(out), "--overwrite", "--method", "floor"])
     assert json.loads((out / "summary.json").read_text())["method"] == "floor"
+
+
+# ---------------------------------------------------------------- speed: region search, planes kept, pieces
+
+def test_pieces_are_the_components_of_the_step_graph():
+    """`pieces` (one scan with union-find) = connected components of the graph whose 4-neighbour edges
+    join pixels across a depth step under step_tol (the sparse-graph definition), numbered in raster order."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from rgbddog.segment.segmenter import pieces, step_tol
+    rng = np.random.default_rng(3)
+    H, W, fx = 40, 50, 365.0
+    depth = 2.0 + 0.002 * rng.standard_normal((H, W))
+    depth[10:25, 5:30] = 1.2                              # a step nearer: its own piece
+    depth[:, 35:] += np.linspace(0, 0.6, H)[:, None]      # a slope (steps under the tolerance)
+    keep = rng.random((H, W)) > 0.25
+    lab, count = pieces(depth, keep, fx)
+    ids = np.arange(H * W).reshape(H, W)
+    r, c = [], []
+    for a, b in (((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
+                 ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):
+        ok = keep[a] & keep[b] & (np.abs(depth[a] - depth[b]) < step_tol(np.minimum(depth[a], depth[b]), fx))
+        r.append(ids[a][ok])
+        c.append(ids[b][ok])
+    r, c = np.concatenate(r), np.concatenate(c)
+    _, ref = connected_components(coo_matrix((np.ones(len(r)), (r, c)), shape=(H * W, H * W)), directed=False)
+    ref = ref.reshape(H, W)
+    assert (lab[~keep] == 0).all() and count == len(np.unique(ref[keep]))
+    assert len(set(zip(lab[keep].tolist(), ref[keep].tolist()))) == count        # the same partition
+    first = [np.flatnonzero(lab.reshape(-1) == k)[0] for k in range(1, count + 1)]
+    assert (np.diff(first) > 0).all()                                            # raster order
+
+
+@pytest.mark.parametrize("method", ["auto", "continuity"])
+def test_region_search_gives_the_whole_frame_masks(person, method):
+    fast, masks, _ = _run(person, method)
+    slow = Segmenter(person["cam"], method, roi=False).prepare(person["depth"])
+    for m, d in zip(masks, person["depth"]):
+        assert _iou(m, slow.mask(d)[0]) > 0.98
+    assert fast.stats["region"] >= 8 and slow.stats["region"] == 0
+    assert fast.stats["plane_fits"] == 1                  # a fixed camera: the planes are kept
+
+
+def test_a_lost_track_recovers(person):
+    seg = Segmenter(person["cam"], "auto").prepare(person["depth"])
+    for d in person["depth"][:4]:
+        seg.mask(d)
+    m, c, _, z, moved = seg.prev                           # a wrong track: a box in the far corner
+    fake = np.zeros_like(m)
+    fake[:20, -20:] = True
+    seg.prev = (fake, c + np.array([3.0, -2.0, 0.0]), (0, 20, m.shape[1] - 20, m.shape[1]), z, moved)
+    full = seg.stats["full"]
+    got, reason = seg.mask(person["depth"][4])
+    assert reason == "" and _iou(got, person["masks"][4]) > 0.85
+    assert seg.stats["full"] == full + 1                   # nothing dog-like in the region: whole frame
+
+
+def test_a_dog_entering_while_the_track_holds_a_box_is_found(in_out):
+    """continuity takes the box while no dog is in view; the dog walking in elsewhere is found at once
+    (a still track yields to motion outside its region)."""
+    seg = Segmenter(in_out["cam"], "continuity")
+    shown = np.flatnonzero(in_out["masks"].sum((1, 2)) >= 200)
+    for k in range(shown[0]):
+        m, _ = seg.mask(in_out["depth"][k])
+    assert m.any() and not (m & in_out["masks"][shown[0] - 1]).any()     # the box
+    m, reason = seg.mask(in_out["depth"][shown[0]])
+    assert reason == "" and _iou(m, in_out["masks"][shown[0]]) > 0.8
+
+
+def test_planes_are_fitted_again_when_the_camera_moves(person, in_out):
+    seg = Segmenter(cam, "continuity")
+    for d in person["depth"][:3]:
+        seg.mask(d)
+    assert seg.stats["plane_fits"] == 1
+    shown = np.flatnonzero(in_out["masks"].sum((1, 2)) >= 200)
+    m, reason = seg.mask(in_out["depth"][shown[1]])        # another scene: the old planes do not fit
+    assert seg.stats["plane_fits"] == 2 and reason == "" and _iou(m, in_out["masks"][shown[1]]) > 0.8
+
+
+def test_bits_near_the_dog_join_it_and_far_ones_do_not():
+    """`_near_bits`: of the small pieces, those with a point within FRAGMENT (5 cm) of the dog's points
+    (a tail broken into bits by the silhouette's noise) are taken whole; a bit farther away is not."""
+    from rgbddog.segment.segmenter import FRAGMENT, _group, _near_bits
+    lab = np.zeros((10, 30), np.int32)
+    lab[2:8, 2:12] = 1                                    # the dog
+    lab[4, 13:15] = 2                                     # a bit next to it
+    lab[4, 25:27] = 3                                     # a bit 13 pixels away
+    depth = np.full(lab.shape, 2.0)
+    rays = np.stack(np.meshgrid(np.arange(30) * 0.004, np.arange(10) * 0.004), -1)   # ~8 mm a pixel at 2 m
+    order, starts = _group(lab, 3)
+    Df, Rf = depth.reshape(-1), rays.reshape(-1, 2)
+    on = order[starts[1]:starts[2]]
+    dog_pts = np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1)
+    pix, pts = _near_bits(lab, np.array([2, 3]), order, starts, Df, Rf, dog_pts)
+    assert sorted(lab.reshape(-1)[pix].tolist()) == [2, 2] and FRAGMENT < 13 * 0.008
