@@ -21,6 +21,7 @@ Each variant without 'known' is also scored as `rgbddog predict` outputs it ('+b
 the blend with the network's joints, refine.sequence.combine_with_network), with the number of sequences
 it makes more than 5% worse than the network.
 Prints the tables, ms/frame of each variant, and the relative change of PA-MPJPE against the network.
+--no-flip and --scales set the network's passes as predict's options of the same names (profiles).
 """
 import argparse
 import sys
@@ -53,8 +54,8 @@ VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "pr
             "prior+mesh:t", "prior+mesh:mutual", "prior+mesh:t+known")
 
 
-def network(model, arrays, occluded):
-    j_in, score, s, inputs = network_joints(model, arrays, occluded, flip=True, scales=DEFAULT_SCALES)
+def network(model, arrays, occluded, flip=True, scales=DEFAULT_SCALES):
+    j_in, score, s, inputs = network_joints(model, arrays, occluded, flip=flip, scales=scales)
     cam, uv, _ = camera_joints(j_in, score, s.crop, s.ref_depth, s.intrinsics, model.cfg)  # predict's default
     mask = inputs[:, -1] > 0                       # the occluder removes depth pixels too
     return cam, uv, mask, s
@@ -76,7 +77,10 @@ def main():
     ap.add_argument("--temporal", type=float, default=0.5)
     ap.add_argument("--iters-warm", type=int, default=FitConfig.iters_warm)
     ap.add_argument("--speed", action="store_true", help="time warm-started frames (sequence minus its cold first frame)")
+    ap.add_argument("--no-flip", action="store_true", help="the network without the mirrored pass (predict --no-flip)")
+    ap.add_argument("--scales", default=",".join(f"{v:g}" for v in DEFAULT_SCALES), help="crop zooms (predict --scales)")
     args = ap.parse_args()
+    scales = tuple(float(v) for v in args.scales.split(","))
     torch.set_num_threads(2)
     model = load_model(args.model)
     prior = load_prior(args.prior)
@@ -92,7 +96,7 @@ def main():
     base = FitConfig(lambda_2d=args.lambda_2d, iters_warm=args.iters_warm)
     rows, summary = [], []
     for occluded in (False, True):
-        cam_pred, uv_pred, mask, s = network(model, arrays, occluded)
+        cam_pred, uv_pred, mask, s = network(model, arrays, occluded, not args.no_flip, scales)
         tag = " occl." if occluded else ""
         t_net = metrics_3d(cam_pred, gt)
         rows.append(("all test", "CNN" + tag, t_net))

@@ -13,6 +13,7 @@ from dataclasses import MISSING, fields
 from pathlib import Path
 
 import click
+from click.core import ParameterSource
 
 from .errors import InputError
 from .io.tracks import FORMATS as TRACK_FORMATS, UNITS as TRACK_UNITS
@@ -101,6 +102,19 @@ def _write(out: str, data: bytes, note: str = "") -> None:
 
 
 _OUT_FILE = dict(type=click.Path(dir_okay=False), required=True)
+
+
+def _rgb_options(command):
+    """--rgb-model, --rgb-class, --color-camera (segment.rgb; docs/rgb_masks.md), for predict and segment."""
+    command = click.option("--color-camera", type=click.Path(dir_okay=False), default=None,
+                           help="With --rgb-model: the colour camera and its pose to the depth camera (JSON/YAML with "
+                           "R_depth_to_color, t_depth_to_color, or an Azure calibration.json); default: the "
+                           "recording's own.")(command)
+    command = click.option("--rgb-class", type=int, default=None, help="With --rgb-model: the dog's class index in "
+                           "the model's output (12 in Pascal VOC, 16 in COCO's 80 classes; docs/rgb_masks.md).")(command)
+    return click.option("--rgb-model", type=click.Path(dir_okay=False), default=None,
+                        help="An ONNX segmentation model run on the recording's colour images; its dog mask, "
+                        "registered to the depth, replaces depth segmentation (pip install 'rgbddog[rgb]').")(command)
 _OUT_DIR = dict(type=click.Path(file_okay=False), required=True)
 
 
@@ -360,8 +374,9 @@ def train_cmd(**options):
 @click.option("--video", default=None, help="Also write the overlays as a video: a .mp4 (needs rgbddog[video]) or .gif "
               "file name, relative to --out; frames at --fps.")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier rgbddog output in --out (whole: none of its files stay).")
+@_rgb_options
 def predict_cmd(input_path, out_dir, intrinsics, depth_scale, camera, model_path, prior_path, meshes, overlays, video,
-                overwrite, **options):
+                overwrite, rgb_model, rgb_class, color_camera, **options):
     """Depth frames -> 3D joints (camera frame, metres) as joints3d.csv, 2D joints as joints2d.csv, overlays;
     with --refine also the fitted skeleton.bvh and the animated dog animation.glb (in the floor frame,
     frame.json), meshes/ and shape.json.
@@ -370,18 +385,22 @@ def predict_cmd(input_path, out_dir, intrinsics, depth_scale, camera, model_path
     16-bit PNG/TIFF/NPY depth files, one such file with --intrinsics, an Azure Kinect .mkv or a RealSense
     .bag (docs/recordings.md). Without masks the dog is found from the depth (floor removal).
     The output folder appears whole when the run ends, with rgbddog.json (what ran), or not at all.
-    The options below --intrinsics are rgbddog.PredictConfig's fields."""
+    The options below --intrinsics are rgbddog.PredictConfig's fields; --profile sets several of them
+    at once (the defaults shown are the best profile's)."""
     from .files import output_folder
     from .pipeline import predict
     from .pipeline.run import OUTPUT_NAMES
     from .viz.overlay import check_video_path
-    PredictConfig(**options).validate()               # bad options fail before any frame is read
+    ctx = click.get_current_context()                # options given on the command line win over --profile's
+    options = {k: v for k, v in options.items() if ctx.get_parameter_source(k) is not ParameterSource.DEFAULT}
+    PredictConfig.for_profile(**options)              # bad options fail before any frame is read
     if video:
         check_video_path(video)
     folder = output_folder(out_dir, overwrite, {"input": str(input_path)}, OUTPUT_NAMES)   # --out checked now
     with folder as tmp, _Progress() as p:
         pred = predict(input_path, intrinsics, depth_scale=depth_scale, camera=camera, model=model_path,
-                       prior=prior_path, progress=p.update, **options)
+                       prior=prior_path, progress=p.update, rgb_model=rgb_model, rgb_class=rgb_class,
+                       color_camera=color_camera, **options)
         p.close()
         folder.info |= pred.provenance()
         written = [w for w in pred.write(tmp, meshes=meshes, overlays=overlays, video=video) if w != "skipped.csv"]
@@ -406,7 +425,8 @@ def predict_cmd(input_path, out_dir, intrinsics, depth_scale, camera, model_path
 @click.option("--background", "background_dir", type=click.Path(), default=None,
               help="A recording of the empty scene (same camera): its median depth is the background.")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier rgbddog output in --out.")
-def segment_cmd(input_path, out_dir, intrinsics, method, background_dir, overwrite):
+@_rgb_options
+def segment_cmd(input_path, out_dir, intrinsics, method, background_dir, overwrite, rgb_model, rgb_class, color_camera):
     """Find the dog in each depth frame: DIR/mask/NNNNNN.png (255 = dog), DIR/summary.json (method, frames,
     found, skipped, per-frame area) and DIR/skipped.csv (frame, reason). See docs/segmentation.md."""
     import csv
@@ -418,7 +438,16 @@ def segment_cmd(input_path, out_dir, intrinsics, method, background_dir, overwri
     from .segment import segment_frames
     if background_dir is not None and method not in ("auto", "background"):
         raise InputError(f"--background is used by --method auto or background, not {method}")
-    src = open_recording(input_path, intrinsics)
+    if rgb_model is not None and (method != "auto" or background_dir is not None):
+        raise InputError("--rgb-model replaces the depth methods: leave out --method and --background")
+    rgb = None
+    if rgb_model is not None:
+        from .segment.rgb import OnnxSegmenter, RgbSegmenter
+        onnx = OnnxSegmenter(rgb_model, rgb_class)
+        src = open_recording(input_path, intrinsics, color=True, color_camera=color_camera)
+        rgb = RgbSegmenter(onnx, src.cam, src.color_camera)
+    else:
+        src = open_recording(input_path, intrinsics)
     background = None
     if background_dir is not None:
         bg_src = open_recording(background_dir, intrinsics)
@@ -429,10 +458,20 @@ def segment_cmd(input_path, out_dir, intrinsics, method, background_dir, overwri
         background = np.array(spread_sample((depth_metres(f.depth_mm) for f in bg_src), length=bg_src.length))
         if len(background) == 0:
             raise InputError(f"--background '{background_dir}': no readable depth frames")
-    folder = output_folder(out_dir, overwrite, {"input": str(input_path), "method": method},
+    folder = output_folder(out_dir, overwrite, {"input": str(input_path), "method": "rgb" if rgb else method},
                            ("mask", "summary.json", "skipped.csv"))
     with folder as tmp, _Progress() as p:
-        seg, results = segment_frames(src, src.cam, method, background, progress=p.bar("segmenting"))
+        if rgb is None:
+            seg, results = segment_frames(src, src.cam, method, background, progress=p.bar("segmenting"))
+            resolved = seg.resolved
+        else:
+            resolved, bar = f"rgb ({Path(rgb_model).name})", p.bar("segmenting (RGB model)")
+
+            def rgb_results():                        # (frame, mask, reason) as segment_frames yields them
+                for k, f in enumerate(src):
+                    yield (f.frame, *rgb.mask(f))
+                    bar(k + 1, src.length or k + 1)
+            results = rgb_results()
         area, skipped, n = {}, [], 0
         for frame, m, reason in results:
             n += 1
@@ -447,13 +486,153 @@ def segment_cmd(input_path, out_dir, intrinsics, method, background_dir, overwri
         w.writerow(["frame", "reason"])
         w.writerows(sorted(skipped))
         atomic_write_text(tmp / "skipped.csv", buf.getvalue())
-        summary = {"method": method, "resolved": seg.resolved, "background": background_dir, "frames": n,
+        summary = {"method": "rgb" if rgb else method, "resolved": resolved, "background": background_dir, "frames": n,
                    "found": n - sum(1 for fr, _ in skipped if str(fr) in area), "skipped": len(skipped),
                    "area_px": area}
         atomic_write_text(tmp / "summary.json", json.dumps(summary, indent=1) + "\n")
-        folder.info["resolved"] = seg.resolved
+        folder.info["resolved"] = resolved
     _echo_some([f"no dog in frame {fr}: {r}" for fr, r in sorted(skipped)], "skipped.csv")
-    click.echo(f"wrote {out_dir}/mask/ for {n} frames ({summary['found']} with the dog; method {seg.resolved})")
+    click.echo(f"wrote {out_dir}/mask/ for {n} frames ({summary['found']} with the dog; method {resolved})")
+
+
+@cli.command("live")
+@click.argument("recording", required=False, type=click.Path())
+@click.option("--sensor", type=click.Choice(["azure", "realsense", "replay"]), required=True,
+              help="azure (pyk4a) or realsense (pyrealsense2): a live camera, pip install 'rgbddog[live]'; replay: "
+              "RECORDING (a folder of depth PNGs, .mkv, .bag) fed at its frame rate in real time.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Folder for joints3d.csv, joints2d.csv, timing.csv, skipped.csv, flagged.csv (rows appended as "
+              "frames come; the folder appears when the session ends, Ctrl-C included).")
+@click.option("--overwrite", is_flag=True, help="Replace an earlier rgbddog output in --out.")
+@click.option("--intrinsics", default=None, help="Camera file or sensor name, replacing the recording's or the "
+              "device's own (same image size).")
+@click.option("--depth-scale", type=float, default=None, help="Metres per depth unit: replay (the files') or "
+              "realsense (instead of the device's); the Azure Kinect is always millimetres.")
+@click.option("--fps", type=float, default=None, help="Frames per second: replay rate (default the recording's, "
+              "else 30) or the sensor's (default 30).")
+@click.option("--as-fast-as-possible", "fast", is_flag=True, help="replay: no real-time pacing; every frame is "
+              "processed, none dropped (offline use).")
+@click.option("--masks/--no-masks", default=True, show_default=True, help="replay: use the recording's mask/ "
+              "files where present (else the dog is segmented every frame).")
+@click.option("--segment", type=click.Choice(["continuity", "floor", "auto", "background"]), default="continuity",
+              show_default=True, help="Finding the dog in frames without a mask (docs/live.md): continuity tracks "
+              "it frame to frame; auto/background build a background model from the first 60 frames.")
+@click.option("--refine", type=click.Choice(["fast", "none"]), default="fast", show_default=True,
+              help="fast: the causal fast refinement (refine.fast.FastRefiner: running bone lengths, the dog's "
+              "linear pose basis once 30 frames are in, smoothing at the frame rate); none: the network alone.")
+@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
+              help="Weights (.safetensors or a training ckpt.pt); default: the shipped CPU model.")
+@click.option("--device", default="auto", show_default=True, help="Where the network runs: auto (a CUDA GPU when torch "
+              "sees one, else the CPU), cpu, cuda, cuda:1, mps.")
+@click.option("--threads", type=int, default=1, show_default=True, help="torch threads for the network (one frame at "
+              "a time: 1 measured fastest, docs/live.md); 0 keeps torch's default.")
+@click.option("--seconds", type=float, default=None, help="Stop after this many seconds.")
+@click.option("--frames", "max_frames", type=int, default=None, help="Stop after this many processed frames.")
+@click.option("--depth-mode", default="NFOV_UNBINNED", show_default=True, help="azure: NFOV_UNBINNED, NFOV_2X2BINNED, "
+              "WFOV_2X2BINNED or WFOV_UNBINNED.")
+@click.option("--resolution", default="848x480", show_default=True, help="realsense: the depth stream's WxH.")
+@click.option("--serial", default=None, help="realsense: the camera's serial number (default: the first).")
+def live_cmd(recording, sensor, out_dir, overwrite, intrinsics, depth_scale, fps, fast, masks, segment, refine, model_path,
+             device, threads, seconds, max_frames, depth_mode, resolution, serial):
+    """Joints per frame from a live depth camera or a replayed recording, with a one-line status on stderr
+    (frames/s, latency arrival -> joints, dropped frames). When busy, the pipeline drops the older frame
+    (newest wins): latency and memory stay bounded. Stops at the end of a replay, after --seconds or
+    --frames, or on Ctrl-C (cleanly: what was done is written). See docs/live.md."""
+    import contextlib
+    import signal
+    import time
+    from .camera import load_camera
+    from .files import output_folder
+    from .io import live_sensors
+    from .io.sensors import check_depth_scale
+    from .pipeline.live import LIVE_OUTPUT_NAMES, LiveRecorder, latency_summary, live
+    if (recording is None) != (sensor != "replay"):
+        raise InputError("--sensor replay needs a RECORDING; azure and realsense take none" if recording is None
+                         else f"RECORDING is for --sensor replay, not {sensor}")
+    if fps is not None and not fps > 0 or seconds is not None and not seconds > 0 or \
+            max_frames is not None and max_frames < 1:
+        raise InputError("--fps and --seconds must be > 0 and --frames >= 1")
+    if threads < 0:
+        raise InputError("--threads must be 1 or more (0: torch's default)")
+    if (fast or not masks) and sensor != "replay":
+        raise InputError("--as-fast-as-possible and --no-masks are for --sensor replay")
+    folder = None if out_dir is None else output_folder(out_dir, overwrite, {"sensor": sensor, "input": recording},
+                                                        LIVE_OUTPUT_NAMES)          # --out checked before the sensor
+    stop = []
+    if sensor == "replay":
+        source = live_sensors.replay(recording, fps, not fast, intrinsics, depth_scale, masks=masks)
+    elif sensor == "azure":
+        if depth_scale is not None and abs(depth_scale - 0.001) > 1e-12:
+            raise InputError("--depth-scale: the Azure Kinect's depth is always millimetres (0.001)")
+        source = live_sensors.azure_frames(depth_mode, int(fps or 30), stop=lambda: bool(stop))
+    else:
+        try:
+            w, h = (int(v) for v in resolution.lower().split("x"))
+        except ValueError:
+            raise InputError(f"--resolution {resolution!r} must be WxH, e.g. 848x480") from None
+        source = live_sensors.realsense_frames(w, h, int(fps or 30), serial, check_depth_scale(depth_scale),
+                                               stop=lambda: bool(stop))
+    cam = source.cam
+    if intrinsics is not None and sensor != "replay":
+        cam = load_camera(intrinsics)
+        if (cam.width, cam.height) != (source.cam.width, source.cam.height):
+            source.close()
+            raise InputError(f"--intrinsics is {cam.width}x{cam.height} but the sensor gives "
+                             f"{source.cam.width}x{source.cam.height} frames")
+
+    def on_signal(signum, _frame):                      # first Ctrl-C (or SIGTERM): finish the frame, stop
+        if stop:
+            raise KeyboardInterrupt                      # a second one: stop now
+        stop.append(signum)
+    try:
+        from .refine.fast import FastRefiner
+        refiner = FastRefiner(fps=source.fps) if refine == "fast" else None
+        stream = live(source, cam, model=model_path, segment=segment, refiner=refiner, device=device,   # loads the network
+                      threads=threads or None)
+    except BaseException:
+        source.close()
+        raise
+    try:
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:                                  # not the main thread: Ctrl-C ends as KeyboardInterrupt
+        old = {}
+    recent, count, shown, started = [], 0, 0.0, time.perf_counter()
+    try:
+        with (folder if folder is not None else contextlib.nullcontext()) as tmp, \
+                (LiveRecorder(tmp) if tmp is not None else contextlib.nullcontext()) as rec:
+            try:
+                for j in stream:
+                    count += 1
+                    recent = recent[-299:] + [j]           # the status and the summary: the last 300 frames
+                    if rec is not None:
+                        rec.add(j)
+                    now = time.perf_counter()
+                    if now - shown > 0.5:
+                        shown = now
+                        s = latency_summary(recent[-60:], stream.dropped)
+                        click.echo(f"\rframe {j.frame}: {s['processed_fps']:.1f} frames/s, latency "
+                                   f"{1000 * s['latency_p50_s']:.0f} ms (p95 {1000 * s['latency_p95_s']:.0f}), "
+                                   f"dropped {stream.dropped}, {'dog' if j.ok else 'no dog'}   ", nl=False, err=True)
+                    if stop or (seconds is not None and now - started >= seconds) or \
+                            (max_frames is not None and count >= max_frames):
+                        break
+            except KeyboardInterrupt:                    # a second Ctrl-C: stop now, still keep what was done
+                stop.append(signal.SIGINT)
+            finally:
+                stream.close()
+                click.echo("", err=True)
+            if folder is not None:
+                folder.info |= {"written_by": "rgbddog live", "fps": source.fps, "segment": segment, "refine": refine,
+                                "realtime": source.realtime, "frames": count, "dropped": stream.dropped,
+                                "stopped_by": "signal" if stop else "end"}
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    s = latency_summary(recent, stream.dropped)
+    ms = {k: 1000 * s.get(f"latency_{k}_s", float("nan")) for k in ("p50", "p95", "max")}
+    click.echo(f"{f'wrote {out_dir}/ for' if out_dir else 'processed'} {count} frames, {stream.dropped} dropped; "
+               f"latency arrival -> joints (last {len(recent)} frames) p50 {ms['p50']:.0f} ms, p95 {ms['p95']:.0f} ms, "
+               f"max {ms['max']:.0f} ms{' (stopped by a signal)' if stop else ''}")
 
 
 def _echo_some(lines: list[str], where: str, most: int = 5) -> None:

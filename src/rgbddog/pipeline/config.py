@@ -1,12 +1,16 @@
 """What `predict` runs, as one frozen dataclass importable without torch: the CLI builds its options
-from these fields and defaults, and `rgbddog.predict(..., **options)` takes the same names."""
+from these fields and defaults, and `rgbddog.predict(..., **options)` takes the same names.
+
+Profiles (`PROFILES`, `PredictConfig.for_profile`): named sets of field values, measured for speed and
+accuracy in docs/benchmarks.md "Profiles"; best is the fields' defaults. Options given explicitly win over
+the profile's."""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
 from ..errors import InputError
-from ..net.config import DECODER_NAMES, DEFAULT_DECODER, DEFAULT_SCALES
+from ..net.config import DECODER_NAMES, DEFAULT_DECODER, DEFAULT_SCALES, check_device
 from ..refine.config import DEFAULT_REFINE, REFINE_MODES, FitConfig
 
 
@@ -18,6 +22,15 @@ SEGMENT_METHODS = ("auto", "continuity", "background", "floor")
 FRAMES = ("floor", "camera")
 
 
+#: the fields each profile sets; the rest keep their defaults (best = the defaults: the most accurate).
+#: Chosen and measured in docs/benchmarks.md "Profiles" (issue 18).
+PROFILES = {
+    "best": {},
+    "balanced": {"scales": (1.0,), "refine": "prior"},
+    "fast": {"flip": False, "scales": (1.0,), "refine": "fast"},
+}
+
+
 def _opt(default, help: str, **more):
     return field(default=default, metadata={"help": help, **more})
 
@@ -25,7 +38,11 @@ def _opt(default, help: str, **more):
 @dataclass(frozen=True)
 class PredictConfig:
     """One prediction run. Each field is a `rgbddog predict` option (`side_check` -> `--side-check`) with
-    its help in the metadata, and a keyword of `rgbddog.predict`."""
+    its help in the metadata, and a keyword of `rgbddog.predict`. Build one from a profile with
+    `for_profile`; `profile` then names it (informational: the values are the fields)."""
+    profile: str = _opt("best", "A set of the options below, measured (docs/benchmarks.md 'Profiles'): best (the "
+                        "defaults, most accurate), balanced, fast (real time on a laptop CPU); options given "
+                        "explicitly win.", choices=tuple(PROFILES))
     decoder: str = _opt(DEFAULT_DECODER, "soft: sub-pixel soft-argmax (measured better); paper: argmax + "
                         "quarter-pixel offset.", choices=DECODER_NAMES)
     flip: bool = _opt(True, "Average with the mirrored crop (test-time augmentation, 2x the network time).")
@@ -51,7 +68,15 @@ class PredictConfig:
                         "(background model where the recording allows, with depth continuity), continuity, "
                         "background, floor (the older floor-plane + largest-blob rule).", choices=SEGMENT_METHODS)
     batch: int = _opt(16, "Frames per network batch.")
-    device: str = _opt("cpu", "Where the network runs: cpu, cuda, cuda:1, ...")
+    device: str = _opt("auto", "Where the network runs: auto (a CUDA GPU when torch sees one, else the CPU), cpu, "
+                       "cuda, cuda:1, mps.")
+
+    @classmethod
+    def for_profile(cls, profile: str = "best", **options) -> "PredictConfig":
+        """The profile's values (`PROFILES`), then `options` over them; validated."""
+        if profile not in PROFILES:
+            raise InputError(f"unknown profile '{profile}'; choose from {', '.join(PROFILES)}")
+        return cls(**(PROFILES[profile] | options), profile=profile).validate()
 
     def validate(self) -> "PredictConfig":
         """One-line InputErrors naming the option and the fix; returns self."""
@@ -70,6 +95,7 @@ class PredictConfig:
             raise InputError(f"unknown segmentation '{self.segment}'; choose from {', '.join(SEGMENT_METHODS)}")
         if self.batch < 1:
             raise InputError("batch must be 1 or more")
+        check_device(self.device)
         return self
 
     def fit_config(self) -> FitConfig:

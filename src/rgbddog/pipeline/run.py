@@ -25,6 +25,7 @@ from ..errors import InputError
 from ..files import atomic_write, atomic_write_text, output_folder
 from ..io.joints_csv import write_joints2d, write_joints3d
 from ..io.recording import depth_metres, mask_png, open_recording
+from ..refine.config import FIT_MODES
 from ..refine.fit import FitResult, bad_frames
 from ..refine.shape import sequence_bone_lengths
 from .checks import MIN_MASK_PIXELS, joint_checks
@@ -109,6 +110,9 @@ class Prediction:
             check_video_path(video)
         out = Path(out_dir)
         refined = _save_refinement(self, out, meshes) if self.refined else []
+        if self.config.refine == "fast":        # joints3d.csv is the fast refinement's: keep the network's beside it
+            write_joints3d(out / "joints3d_network.csv", self.frames, self.network_joints3d, self.scores)
+            refined = ["joints3d_network.csv"]
         extra = ({"fit_loss": self.fit.loss} if self.refined else {}) | {"flagged": self.flagged.astype(int)}
         write_joints3d(out / "joints3d.csv", self.frames, self.joints3d, self.scores, extra)
         write_joints2d(out / "joints2d.csv", self.frames, self.joints2d, self.scores, self.mask_area)
@@ -184,7 +188,7 @@ def _world(cfg: PredictConfig, cam: Intrinsics, floor, roots: np.ndarray) -> dic
 def _depth_frames(pred: Prediction):
     """(position in pred.frames, (H, W) depth in metres) of each predicted frame, read again from the source."""
     pos = {int(fr): k for k, fr in enumerate(pred.frames)}
-    for frames, depth, _ in pred.source.chunks(CHUNK):
+    for frames, depth, _ in pred.source.chunks(CHUNK, masks=False):
         for j, fr in enumerate(frames):
             if int(fr) in pos:
                 yield pos[int(fr)], depth_metres(depth[j])
@@ -226,9 +230,10 @@ CHUNK = 64
 @dataclass
 class Inputs:
     """What `predict` reads: the camera, the frame rate (None: not stored), the number of frames (None:
-    not known before reading, an MKV) and `chunks(n)`, which reads the frames again on every call, n at a
-    time: (frame numbers (n,), depth (n, H, W) as given: uint16 mm or float m, n given (H, W) masks or
-    None). skipped: ((frame, reason), ...) of the frames the last full pass could not read. Memory: one
+    not known before reading, an MKV) and `chunks(n, masks=True)`, which reads the frames again on every
+    call, n at a time: (frame numbers (n,), depth (n, H, W) as given: uint16 mm or float m, n given (H, W)
+    masks or None each, or the reason an RGB model found no dog; all None with masks=False, which skips
+    the RGB model). skipped: ((frame, reason), ...) of the frames the last full pass could not read. Memory: one
     chunk, whatever the recording's length."""
     cam: Intrinsics
     fps: float | None
@@ -246,11 +251,21 @@ def _given_masks(masks, shape: tuple) -> np.ndarray:
     return m
 
 
-def open_inputs(depth, intrinsics=None, masks=None, depth_scale=None, camera=None) -> Inputs:
+def open_inputs(depth, intrinsics=None, masks=None, depth_scale=None, camera=None, rgb_model=None, rgb_class=None,
+                color_camera=None) -> Inputs:
     """What `predict` takes (a recording path or an array; see `predict`) -> `Inputs`. A recording is
-    opened, not read: its frames stream through `Inputs.chunks`."""
+    opened, not read: its frames stream through `Inputs.chunks`. rgb_model: an ONNX segmentation model
+    run on the recording's colour images (`segment.rgb`), its masks registered to the depth."""
     if isinstance(depth, (str, Path)):
-        return _recording_inputs(open_recording(depth, intrinsics, depth_scale, camera), masks)
+        if rgb_model is None:
+            return _recording_inputs(open_recording(depth, intrinsics, depth_scale, camera), masks)
+        from ..segment.rgb import OnnxSegmenter, RgbSegmenter
+        onnx = OnnxSegmenter(rgb_model, rgb_class)                 # a bad model fails before the recording
+        source = open_recording(depth, intrinsics, depth_scale, camera, color=True, color_camera=color_camera)
+        return _recording_inputs(source, masks, RgbSegmenter(onnx, source.cam, source.color_camera))
+    if rgb_model is not None:
+        raise InputError("an RGB model needs a recording with colour images (a folder with color/, an .mkv or "
+                         ".bag), not depth arrays")
     d = np.asarray(depth)
     d = d[None] if d.ndim == 2 else d
     if d.ndim != 3 or not (np.issubdtype(d.dtype, np.integer) or np.issubdtype(d.dtype, np.floating)):
@@ -263,27 +278,32 @@ def open_inputs(depth, intrinsics=None, masks=None, depth_scale=None, camera=Non
         raise InputError(f"depth frames are {d.shape[2]}x{d.shape[1]} but the intrinsics say {cam.width}x{cam.height}")
     given = None if masks is None else _given_masks(masks, d.shape)
 
-    def chunks(n):
+    def chunks(n, masks=True):
         for s in range(0, len(d), n):
             yield (np.arange(s, min(s + n, len(d))), d[s:s + n],
-                   [None] * len(d[s:s + n]) if given is None else list(given[s:s + n]))
+                   [None] * len(d[s:s + n]) if given is None or not masks else list(given[s:s + n]))
     return Inputs(cam, None, len(d), chunks)
 
 
-def _recording_inputs(source, masks) -> Inputs:
+def _recording_inputs(source, masks, rgb=None) -> Inputs:
     """A FrameSource (io.recording) -> Inputs; masks: (F, H, W) for the readable frames in order, or None
-    (the recording's own mask files where present)."""
+    (the recording's own mask files where present; else rgb, a `segment.rgb.RgbSegmenter`, where given
+    and the frame has a colour image; its "no dog" reason takes the mask's place, a str)."""
     given = None if masks is None else np.asarray(masks, dtype=bool)
     inputs = Inputs(source.cam, source.fps, source.length, None)
 
-    def chunks(n):
+    def chunks(n, masks=True):
         frames, depth, mask, pos = [], [], [], 0
         for f in source:
             if given is not None and pos >= len(given):
                 raise InputError(f"masks has {len(given)} frames but the recording has more: one mask per frame")
             frames.append(f.frame)
             depth.append(f.depth_mm)
-            mask.append(f.mask if given is None else given[pos])
+            m = f.mask if given is None else given[pos]
+            if m is None and rgb is not None and f.color is not None and masks:
+                m, reason = rgb.mask(f)
+                m = reason or m                             # no dog in the colour image: the frame is skipped
+            mask.append(m)
             pos += 1
             if len(frames) == n:
                 yield np.array(frames), np.stack(depth), mask
@@ -342,6 +362,8 @@ def find_dogs(cam: Intrinsics, frames, depth, given, segmenter=None, progress=No
     keep, masks, skipped = [], [], []
     for k in range(len(frames)):
         try:
+            if isinstance(given[k], str):                   # the RGB model's reason for finding no dog
+                raise InputError(given[k])
             m = dog_mask(depth_metres(depth[k]), cam, given[k], segmenter() if given[k] is None else None)
             if not m.any():
                 raise InputError("empty mask: no dog pixels")
@@ -369,7 +391,7 @@ def _segmenter(cfg: PredictConfig, inputs: Inputs):
             method = "continuity" if get.reading and cfg.segment == "auto" else cfg.segment
             seg = Segmenter(inputs.cam, method)
             if method in ("auto", "background") and not get.reading:
-                seg.prepare(spread_sample((depth_metres(d) for _, dd, _ in inputs.chunks(CHUNK) for d in dd),
+                seg.prepare(spread_sample((depth_metres(d) for _, dd, _ in inputs.chunks(CHUNK, masks=False) for d in dd),
                                           length=inputs.length))
             made.append(seg)
         return made[0]
@@ -433,15 +455,15 @@ def _clouds(inputs: Inputs, used: dict, masks: list, K) -> object:
     """(position among the used frames, its depth cloud) in frame order, read again chunk by chunk.
     used: frame number -> position."""
     from ..refine.mesh_align import depth_cloud
-    for frames, depth, _ in inputs.chunks(CHUNK):
+    for frames, depth, _ in inputs.chunks(CHUNK, masks=False):
         for k, fr in enumerate(frames):
             i = used.get(int(fr))
             if i is not None:
                 yield i, depth_cloud(depth_metres(depth[k]), masks[i].unpack(), K)
 
 
-def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None, model=None, prior=None,
-            shape_model=None, progress=None, **options) -> Prediction:
+def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None, rgb_model=None, rgb_class=None,
+            color_camera=None, model=None, prior=None, shape_model=None, progress=None, **options) -> Prediction:
     """Depth frames -> `Prediction`.
 
     depth: an (F, H, W) or (H, W) array (integer millimetres or float metres, 0 = no reading), or a
@@ -451,21 +473,26 @@ def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None
     YAML, Azure calibration JSON) or a sensor name (kinect_v2, ...); default: the recording's own.
     depth_scale: metres per depth unit in the files (default the format's: millimetres for PNG);
     camera: read only files whose name starts with this prefix (several cameras in one folder).
+    rgb_model: an ONNX segmentation model for the colour images (docs/rgb_masks.md), rgb_class the dog's
+    class in its output, color_camera a colour camera file (default: the recording's own).
     masks: (F, H, W) bool, or None (a recording's mask/ files where present, else `segment.dog_mask`
     finds the dog). model, prior, shape_model: paths (default: the shipped ones, `rgbddog.shipped`) or,
     for model and prior, loaded objects. progress(stage, done, total): called as frames go through each
-    stage. options: `PredictConfig` fields (decoder, flip, scales, side_check, refine, shape, warm_start,
-    temporal, fps, frame, batch, device); fps None (the default) is the recording's frame rate, else 30.
+    stage. options: `PredictConfig` fields (profile, decoder, flip, scales, side_check, refine, shape,
+    warm_start, temporal, fps, frame, segment, batch, device): the profile's values (`PROFILES`; default
+    best) with the options given over them; fps None (the default) is the recording's frame rate, else 30.
 
     A recording streams: it is read chunk by chunk (once for the network, again for the mesh term), and
     only a few KB per frame are kept, so memory does not grow with its length beyond that."""
+    from ..net.infer import resolve_device
     from ..net.model import load_model
-    cfg = PredictConfig(**options).validate()
-    inputs = open_inputs(depth, intrinsics, masks, depth_scale, camera)
-    cfg = replace(cfg, fps=resolve_fps(cfg.fps, inputs.fps))      # explicit fps, else the recording's, else 30
+    cfg = PredictConfig.for_profile(**options)
+    inputs = open_inputs(depth, intrinsics, masks, depth_scale, camera, rgb_model, rgb_class, color_camera)
+    cfg = replace(cfg, fps=resolve_fps(cfg.fps, inputs.fps),      # explicit fps, else the recording's, else 30
+                  device=resolve_device(cfg.device))              # auto -> cuda or cpu: what ran is recorded
     # everything that can fail on a bad file fails here, before the long work
     net = model if model is not None and not isinstance(model, (str, Path)) else load_model(model or network_path())
-    if cfg.refine != "none":
+    if cfg.refine != "none":                      # fast too: its linear pose basis is the prior's training poses
         from ..body.params import read_dog_spec
         from ..prior.pose_prior import load_prior
         prior = prior if prior is not None and not isinstance(prior, (str, Path)) else load_prior(prior or prior_path())
@@ -483,16 +510,25 @@ def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None
                   mask_area=np.array(p1.area, dtype=int), skipped=skipped, cam=inputs.cam, config=cfg,
                   source=inputs, masks=tuple(p1.masks))
     truncated = np.array(p1.truncated, dtype=bool)
-    if cfg.refine == "none":
-        ok = ~bad_frames(net_j)
-        bones = sequence_bone_lengths(net_j, ok) if ok.any() else None
-        checks = joint_checks(inputs.cam, p1.checks, truncated, net_j, net_uv, bones)
-        common |= _world(cfg, inputs.cam, floor, net_j[:, 0])
-        return Prediction(joints3d=net_j, joints2d=net_uv, flagged=np.array([bool(r) for r in checks]),
-                          flag_reasons=tuple("; ".join(r) for r in checks), **common)
-
     from ..refine.sequence import choose_dog, combine_with_network, refine
     clear = np.array([not c for c in p1.checks]) & ~truncated    # fully visible, with depth: the shape's evidence
+    if cfg.refine not in FIT_MODES:       # none, or fast: joints without a fitted pose (no BVH, glTF, meshes)
+        ok = ~bad_frames(net_j)
+        joints, uv, fast = net_j, net_uv, {}
+        if cfg.refine == "fast" and ok.any():
+            from ..refine.fast import FastConfig, fast_refine, pose_basis
+            dog, coeffs, note = choose_dog(cfg.shape, net_j, shape_model or shape_model_path(), clear)
+            consecutive = bool(np.all(np.diff(frames) == 1))    # the smoothing takes its frames as consecutive
+            joints = fast_refine(net_j, common["scores"], fps=cfg.fps if cfg.temporal > 0 and consecutive else None,
+                                 dog=dog, basis=pose_basis(dog, prior.rows, FastConfig().pose_components))
+            uv = project(joints, inputs.cam)
+            fast = dict(dog=dog, shape_coefficients=coeffs, notes=(note,) if note else ())
+        bones = sequence_bone_lengths(joints, ok) if ok.any() else None
+        checks = joint_checks(inputs.cam, p1.checks, truncated, joints, uv, bones)
+        common |= _world(cfg, inputs.cam, floor, joints[:, 0])
+        return Prediction(joints3d=joints, joints2d=uv, flagged=np.array([bool(r) for r in checks]),
+                          flag_reasons=tuple("; ".join(r) for r in checks), **fast, **common)
+
     dog, coeffs, note = choose_dog(cfg.shape, net_j, shape_model or shape_model_path(), clear)
     K = (inputs.cam.fx, inputs.cam.fy, inputs.cam.cx, inputs.cam.cy)
     clouds = None

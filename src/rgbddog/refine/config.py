@@ -1,7 +1,9 @@
 """The refinement's choices, importable without torch (the CLI takes its defaults from here).
 
-`REFINE_MODES`: none (the network alone), prior (fit the H-GPLVM pose prior, paper Eq. 1), prior+mesh
-(also align the dog's mesh to the depth points); `DEFAULT_REFINE` is the measured best (docs/prior.md).
+`REFINE_MODES`: none (the network alone), fast (`refine.fast`: the network's joints made consistent with
+the sequence's bone lengths, a few ms per frame; no fitted dog), prior (fit the H-GPLVM pose prior, paper
+Eq. 1), prior+mesh (also align the dog's mesh to the depth points); `FIT_MODES` are the ones that fit the
+dog model (`refine.sequence.refine`). `DEFAULT_REFINE` is the measured best (docs/prior.md).
 `FitConfig`: the fit's weights, iterations and options (`refine.fit`).
 """
 from __future__ import annotations
@@ -10,7 +12,8 @@ from dataclasses import dataclass
 
 from ..errors import InputError
 
-REFINE_MODES = ("none", "prior", "prior+mesh")
+REFINE_MODES = ("none", "fast", "prior", "prior+mesh")
+FIT_MODES = ("prior", "prior+mesh")
 DEFAULT_REFINE = "prior+mesh"
 
 

@@ -24,7 +24,7 @@ from ..errors import InputError
 from ..body.motion import Motion
 from ..io.bvh import write_bvh
 from ..files import atomic_write_text
-from .config import REFINE_MODES, FitConfig
+from .config import FIT_MODES, FitConfig
 from .fit import FitResult, PriorFitter, bad_frames
 from .shape import estimate_dog
 
@@ -82,8 +82,8 @@ def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: Fi
     'prior') or the prior fit with mesh alignment (mode 'prior+mesh'; clouds: an iterator of (position,
     mesh_align.DepthCloud) in position order, read as the windows need them). Windows of WINDOW frames
     share OVERLAP frames, whose second fit is dropped: one `PriorFitter.fit` for F <= WINDOW."""
-    if mode not in REFINE_MODES[1:]:
-        raise InputError(f"unknown refinement '{mode}'; choose from {', '.join(REFINE_MODES)}")
+    if mode not in FIT_MODES:
+        raise InputError(f"unknown refinement '{mode}' for a fit; choose from {', '.join(FIT_MODES)}")
     if mode == "prior+mesh" and clouds is None:
         raise InputError("--refine prior+mesh needs the depth frames")
     fitter = PriorFitter(prior, dog, cfg)
