@@ -102,6 +102,10 @@ class TrainConfig:
         "help": "> 0: stop (with a checkpoint) at this step; rerun to go on (cluster time limits)."})
     augment: bool = field(default=True, metadata={
         "help": "Augment the batches: crop scale/shift, mirroring, depth noise, dropped pixels, an occluding square."})
+    mask_augment: float = field(default=0.0, metadata={
+        "help": "Probability (0-1) that a sample's mask is degraded as segmenters make them: eroded or dilated "
+                "1-2 px, holes, paw pixels near the floor lost, a tail tip or lower leg lost, a strip of floor "
+                "added (0 = the renderer's exact masks)."})
     coord_weight: float = field(default=0.0, metadata={
         "help": "> 0: add this x the local soft-argmax L1 (map pixels) to the heatmap MSE (0 = the paper's loss)."})
     init_from: str = field(default="", metadata={
@@ -137,6 +141,8 @@ class TrainConfig:
         _require(self.ckpt_steps >= 0, f"--ckpt-steps must be 0 (off) or more (got {self.ckpt_steps})")
         _require(self.minutes >= 0, f"--minutes must be 0 (no limit) or more (got {self.minutes})")
         _require(self.stop_at_step >= 0, f"--stop-at-step must be 0 (no stop) or more (got {self.stop_at_step})")
+        _require(0 <= self.mask_augment <= 1,
+                 f"--mask-augment must be a probability from 0 (off) to 1 (got {self.mask_augment})")
         _require(self.coord_weight >= 0 and math.isfinite(self.coord_weight),
                  f"--coord-weight must be 0 (off) or more (got {self.coord_weight})")
         # a resumed run ignores init_from, so it need not still exist then

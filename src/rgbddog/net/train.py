@@ -15,7 +15,9 @@ one explicit loop).
 - Progress on stderr: step, loss, images/s, and the validation PA-MPJPE / PCK every `eval_every`.
 - RUN_DIR/log.jsonl: one line per evaluation (step, hours, loss, metrics): accuracy against time.
 - Augmentation (batched, torch): scale/shift of the crop, left/right mirroring, depth noise and
-  dropped pixels, one random occluding square.
+  dropped pixels, one random occluding square; with `mask_augment` > 0, first the dog's mask degraded
+  as segmenters make them (`degrade_masks`: eroded / dilated, holes, paws near the floor lost, a tail
+  tip or lower leg lost, a floor strip added).
 """
 from __future__ import annotations
 
@@ -29,10 +31,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
-from ..body.skeleton import MIRROR
+from ..body.skeleton import JOINT_INDEX, LEG_CHAINS, MIRROR, NUM_JOINTS, PARENTS
 from ..data.dataset import load_split
-from ..data.targets import CropTransform, depth_input, heatmaps, normalise_joints, reference_depth
+from ..data.targets import (ROOT_RANGE_MM, CropTransform, depth_input, heatmaps, normalise_joints,
+                            reference_depth)
+from ..render.noise import KinectV2Noise
 from ..errors import InputError
 from ..files import pid_alive
 from ..eval.metrics import metrics_3d
@@ -55,6 +60,18 @@ class Samples:
     intrinsics: np.ndarray
     joints_cam: np.ndarray
     uv: np.ndarray
+    R: np.ndarray | None = None            # (N, 3, 3) world -> camera (world y up, floor y = 0); None: unknown
+    t: np.ndarray | None = None            # (N, 3) m
+    mask_bits: np.ndarray | None = None    # (N, S, S / 8) the renderer's dog mask, np.packbits along rows
+
+    def geometry(self, idx) -> "CropGeometry":
+        """What `degrade_masks` needs of samples `idx`, as torch tensors."""
+        f = lambda a: None if a is None else torch.as_tensor(np.asarray(a[idx]), dtype=torch.float32)
+        S = self.inputs.shape[-1]
+        mask = None if self.mask_bits is None else torch.from_numpy(
+            np.unpackbits(self.mask_bits[idx], axis=-1, count=S).astype(bool))
+        return CropGeometry(f(self.crop), f(self.intrinsics), f(self.ref_depth), f(self.joints_cam), mask,
+                            f(self.R), f(self.t))
 
 
 def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
@@ -74,7 +91,8 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
         joints_in[i] = normalise_joints(arrays["uv"][i], arrays["joints_cam"][i, :, 2], tf,
                                         offset_range_mm=mcfg.offset_range_mm,
                                         ref_depth_m=ref[i] if mcfg.depth_coding == "relative" else None)
-    return Samples(inputs, joints_in, arrays["crop"], ref, arrays["intrinsics"], arrays["joints_cam"], arrays["uv"])
+    return Samples(inputs, joints_in, arrays["crop"], ref, arrays["intrinsics"], arrays["joints_cam"], arrays["uv"],
+                   arrays.get("R"), arrays.get("t"), np.packbits(arrays["mask"].astype(bool), axis=-1))
 
 
 def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
@@ -105,6 +123,268 @@ def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
          ((g[None, :] >= y0[:, None]) & (g[None, :] < y0[:, None] + side[:, None]))[:, :, None]
     x = x * keep * (~sq[:, None]).float()
     return x, j
+
+
+# ---------------------------------------------------------------- masks as segmenters make them
+
+#: Given that a sample's mask is degraded (probability TrainConfig.mask_augment), the chance of each
+#: degradation (several can happen together; erosion and dilation exclude each other). What automatic
+#: masks get wrong on small dogs (docs/segmentation.md): the 1-pixel border, paw pixels within sensor
+#: noise of the floor, the tail's and thin legs' pixels; RGB masks are often a pixel or two too big.
+MASK_DEGRADATIONS = {"erode": 0.4, "dilate": 0.2, "holes": 0.3, "paws_on_floor": 0.5, "part_tip": 0.3,
+                     "floor_strip": 0.2}
+EDGE_PX = (1.0, 2.0)          # erosion / dilation radius, full-image pixels (a segmenter's ragged border)
+HOLE_PX = (1.0, 3.0)          # radius of each of 1-4 holes, full-image pixels (the sensor's dropout blobs are ~3)
+FLOOR_SIGMAS = (1.0, 3.0)     # paw readings within k axial sigmas of the floor are floor to a segmenter
+                              # (segment.segmenter grows the dog up to 2.5 sigma, >= 1.2 cm, from the floor)
+CONTACT_M = 0.05              # dog readings this low are the paws and lower legs that touch the floor
+STRIP_PX = (1.0, 3.0)         # floor taken with them: this far (full-image pixels; mixed pixels at the contact)
+PART_CAP_M = 0.05             # a pixel belongs to its nearest bone only this close (a great dane's forearm: ~3.5 cm)
+MAX_LAYERS = 12               # border layers examined (crop pixels; the crop enlarges a small dog ~3x)
+_SENSOR = KinectV2Noise()     # the noise model the shards are rendered with: axial sigma and working range
+# the thin parts whose tip a segmenter misses: (first bone that may go, ..., the last), a bone named by its child
+# joint; the tail from tail2 -> tail3 out, a leg from the elbow / knee down
+_TIPS = (tuple(range(JOINT_INDEX["tail3"], NUM_JOINTS)),) + tuple(
+    tuple(chain[-3:]) for pair in LEG_CHAINS for chain in pair)     # wrist/ankle down, each of the 4 legs
+
+
+@dataclass(frozen=True)
+class CropGeometry:
+    """Per sample of a batch, what places a crop's pixels in the scene (torch float32):
+    crop (B, 3) a, bx, by: input pixel = a * full-image pixel + b (a = input pixels per full-image pixel);
+    intrinsics (B, 4) fx fy cx cy; ref_depth (B,) m (the relative coding's reference); joints_cam (B, 43, 3) m;
+    mask (B, S, S) bool, the renderer's dog mask (None: unknown, the input's readings stand in for it);
+    R (B, 3, 3), t (B, 3): world -> camera, world y up, floor y = 0 (None: unknown; then nothing that needs
+    the floor is done: paws on the floor, floor strip, dilation)."""
+    crop: torch.Tensor
+    intrinsics: torch.Tensor
+    ref_depth: torch.Tensor
+    joints_cam: torch.Tensor
+    mask: torch.Tensor | None = None
+    R: torch.Tensor | None = None
+    t: torch.Tensor | None = None
+
+
+def crop_rays(crop: torch.Tensor, intrinsics: torch.Tensor, S: int) -> torch.Tensor:
+    """(B, S, S, 3) the ray (x/z, y/z, 1) of each crop pixel (camera axes x right, y down, z forward): the
+    full-image pixel the crop samples (nearest, as `data.dataset.crop_depth_and_mask`) read at depth z is the
+    point z * ray."""
+    g = torch.arange(S, dtype=torch.float32)
+    a, bx, by = crop[:, 0:1], crop[:, 1:2], crop[:, 2:3]
+    fx, fy, cx, cy = (intrinsics[:, k:k + 1] for k in range(4))
+    rx = (torch.round((g - bx) / a) - cx) / fx                       # (B, S) along columns
+    ry = (torch.round((g - by) / a) - cy) / fy                       # (B, S) along rows
+    B = len(crop)
+    return torch.stack([rx[:, None, :].expand(B, S, S), ry[:, :, None].expand(B, S, S), torch.ones(B, S, S)], -1)
+
+
+def floor_depth(rays: torch.Tensor, R: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """(B, S, S) depth (m along z) where each ray meets the floor y = 0; 0 (no reading) where it does not,
+    or outside the sensor's working range. The camera-frame "up" is R's second column."""
+    up = R[:, :, 1]                                                  # (B, 3)
+    up_r = (rays * up[:, None, None, :]).sum(-1)
+    z = (up * t).sum(-1)[:, None, None] / torch.where(up_r.abs() > 1e-9, up_r, torch.full_like(up_r, 1e-9))
+    return torch.where((z >= _SENSOR.range_min) & (z <= _SENSOR.range_max), z, torch.zeros_like(z))
+
+
+def height_above_floor(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """(B, ..., 3) camera points (m) -> (B, ...) their height above the floor y = 0 (m)."""
+    up = R[:, :, 1]
+    shape = (len(up),) + (1,) * (points.dim() - 2) + (3,)
+    return ((points - t.reshape(shape)) * up.reshape(shape)).sum(-1)
+
+
+def border_layers(mask: torch.Tensor, layers: int = MAX_LAYERS) -> torch.Tensor:
+    """(B, S, S) bool -> (B, S, S) float: 1 on the mask's border (a pixel with a non-mask pixel among its 8
+    neighbours), 2 on the next layer in, ..., layers + 1 deeper; 0 off the mask (chessboard distance to the
+    outside; outside the crop does not count as outside the mask). `border_layers(~mask)` is the distance
+    of the other pixels to the mask."""
+    cur = mask.float()[:, None]
+    depth = torch.where(mask, float(layers + 1), 0.0)
+    for k in range(1, layers + 1):
+        inner = -F.max_pool2d(-cur, 3, 1, 1)
+        depth = torch.where((cur[:, 0] > 0) & (inner[:, 0] == 0), float(k), depth)
+        cur = inner
+    return depth
+
+
+def _within(layer: torch.Tensor, radius: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """Pixels of layer 1..radius (radius (B,) in crop pixels, fractional): the last, partial layer is taken
+    with probability its fraction (per pixel, u (B, S, S) uniforms), as a radius under one crop pixel (a big
+    dog's crop is smaller than its image) takes a fraction of the border."""
+    share = (radius.clamp(max=MAX_LAYERS)[:, None, None] - layer + 1).clamp(0, 1)
+    return (layer > 0) & (u < share)
+
+
+def _code(depth_m: torch.Tensor, ref: torch.Tensor, mcfg: HourglassConfig) -> torch.Tensor:
+    """Depth (B, S, S) m -> channel 0 of the input (`data.targets.depth_input`)."""
+    if mcfg.depth_coding == "relative":
+        return ((depth_m - ref[:, None, None]) / (mcfg.offset_range_mm / 1000.0)).clamp(-1.0, 1.0)
+    return depth_m / (ROOT_RANGE_MM / 1000.0)
+
+
+def _decode(x0: torch.Tensor, ref: torch.Tensor, mcfg: HourglassConfig) -> torch.Tensor:
+    """Channel 0 of the input -> depth (B, S, S) m (exact where the relative coding did not clip)."""
+    if mcfg.depth_coding == "relative":
+        return ref[:, None, None] + x0 * (mcfg.offset_range_mm / 1000.0)
+    return x0 * (ROOT_RANGE_MM / 1000.0)
+
+
+def _nearest_bone(points: torch.Tensor, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(M, 3) points and (M, 43, 3) the joints of each point's dog (m) -> (M,) the child joint of the
+    nearest bone (parent -> child segment) and the distance to it (m): a crude part labelling."""
+    child = torch.arange(1, NUM_JOINTS)
+    a = joints[:, torch.as_tensor(PARENTS[1:])]                        # (M, 42, 3) bone starts
+    ab = joints[:, child] - a
+    pa = points[:, None, :] - a
+    s = ((pa * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)
+    d = (pa - s[..., None] * ab).norm(dim=-1)                          # (M, 42)
+    best_d, k = d.min(1)
+    return child[k], best_d
+
+
+def _layers_for(radius: torch.Tensor) -> int:
+    """Border layers that radii (crop pixels) reach: no deeper layer can be taken (`_within`)."""
+    return int(min(MAX_LAYERS, math.ceil(float(radius.max())))) if len(radius) else 0
+
+
+def degrade_masks(x: torch.Tensor, j: torch.Tensor, geom: CropGeometry, gen: torch.Generator, p: float,
+                  mcfg: HourglassConfig, chances: dict | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Batched: inputs (B, C, S, S) as `data.targets.depth_input` makes them and joints in input pixels
+    (B, 43, 3) -> the same with, for each sample with probability `p`, the dog's mask degraded the ways
+    segmenters get it wrong (each of `MASK_DEGRADATIONS` with its chance, or with `chances`); new tensors.
+
+    Removed pixels lose their depth (the input is the masked depth); added pixels (dilation, floor strip)
+    are floor, whose depth is the floor plane's along the pixel's ray (the shards store the masked depth
+    only) plus the sensor's axial noise. Sizes are drawn in full-image pixels and scaled by the crop's a.
+    The relative coding's reference (the median depth of the mask's readings) is taken again from the
+    degraded mask, as inference would, and the joints' depth coordinate moves with it. A sample left with
+    no reading keeps its mask. Every draw is made for every sample, in a fixed order, before anything
+    else: the result is a function of the generator's state (and the other samples do not change it)."""
+    chances = MASK_DEGRADATIONS if chances is None else {k: chances.get(k, 0.0) for k in MASK_DEGRADATIONS}
+    B, C, S, _ = x.shape
+    u = lambda *shape: torch.rand(*shape, generator=gen)
+    span = lambda lo_hi, *shape: lo_hi[0] + (lo_hi[1] - lo_hi[0]) * u(*shape)
+    # ---- the draws
+    degrade = u(B) < p
+    pick = {k: u(B) < c for k, c in chances.items()}
+    pick["dilate"] &= ~pick["erode"]
+    edge_px, u_edge = span(EDGE_PX, B), u(B, S, S)
+    n_holes = 4
+    hole_px = span(HOLE_PX, B, n_holes)
+    hole_on = u(B, n_holes) < torch.linspace(1.0, 0.25, n_holes)       # 1 to 4 holes
+    hole_at = u(B, n_holes)                                            # which reading each is centred on
+    k_sigma = span(FLOOR_SIGMAS, B)
+    leg = 1 + torch.randint(len(_TIPS) - 1, (B,), generator=gen)
+    part = torch.where(u(B) < 0.5, torch.zeros_like(leg), leg)         # the tail half the time, else a leg
+    first = u(B)                                                       # where along the part the loss starts
+    strip_px, u_strip = span(STRIP_PX, B), u(B, S, S)
+    floor_noise = torch.randn(B, S, S, generator=gen)
+    u_mixed, mix = u(B, S, S), u(B, S, S)
+    sel = torch.nonzero(degrade).flatten()
+    if len(sel) == 0:
+        return x, j
+
+    # ---- the degraded samples only (n of them)
+    n = len(sel)
+    pick = {k: v[sel] for k, v in pick.items()}
+    px = geom.crop[sel, 0]                                             # input pixels per full-image pixel
+    xs = x[sel]
+    valid = xs[:, -1] > 0                                              # the readings (mask channel, or depth > 0)
+    true_mask = geom.mask[sel] if geom.mask is not None else valid
+    ref0 = geom.ref_depth[sel]
+    depth = _decode(xs[:, 0], ref0, mcfg)
+    rays = crop_rays(geom.crop[sel], geom.intrinsics[sel], S)
+    points = depth[..., None] * rays
+    has_floor = geom.R is not None and geom.t is not None
+    if has_floor:
+        R, t = geom.R[sel], geom.t[sel]
+        height = height_above_floor(points, R, t)
+        floor = floor_depth(rays, R, t)
+        floor = torch.where(floor > 0, floor + floor_noise[sel] * _axial_sigma(floor), floor)
+    removed = torch.zeros(n, S, S, dtype=torch.bool)
+    added = torch.zeros(n, S, S, dtype=torch.bool)
+
+    # erosion / dilation of the dog's silhouette (not of its readings: the gaps in them at its own depth
+    # edges are no mask's border) by 1-2 full-image pixels
+    edge = edge_px[sel] * px
+    if pick["erode"].any():
+        on = pick["erode"]
+        inner = _within(border_layers(true_mask, _layers_for(edge[on])), edge, u_edge[sel])
+        removed |= on[:, None, None] & inner & valid
+    if has_floor and pick["dilate"].any():
+        on = pick["dilate"]
+        ring = _within(border_layers(~true_mask, _layers_for(edge[on])), edge, u_edge[sel]) & (floor > 0)
+        added |= on[:, None, None] & ring
+
+    # holes: 1-4 discs, each centred on a reading
+    count = valid.flatten(1).sum(1)
+    order = torch.sort((~valid).flatten(1).to(torch.uint8), dim=1, stable=True).indices   # readings first
+    at = (hole_at[sel] * count[:, None]).long().clamp_max((count[:, None] - 1).clamp_min(0))
+    centres = order.gather(1, at)
+    radius = hole_px[sel] * px[:, None]
+    g = torch.arange(S, dtype=torch.float32)
+    cy, cx = (centres // S).float(), (centres % S).float()
+    d2 = (g[None, None, :, None] - cy[..., None, None]) ** 2 + (g[None, None, None, :] - cx[..., None, None]) ** 2
+    holes = ((d2 <= radius[..., None, None] ** 2) & hole_on[sel][..., None, None]).any(1)
+    removed |= pick["holes"][:, None, None] & holes & valid
+
+    # paw readings within k sigma of the floor
+    if has_floor:
+        near_floor = height < k_sigma[sel][:, None, None] * _axial_sigma(depth)
+        removed |= pick["paws_on_floor"][:, None, None] & valid & near_floor
+
+    # the tip of the tail or of one lower leg: the readings whose nearest bone is in it
+    tip = torch.zeros(n, NUM_JOINTS, dtype=torch.bool)
+    for row, b in enumerate(sel.tolist()):
+        chain = _TIPS[int(part[b])]
+        tip[row, list(chain[int(first[b] * len(chain)):])] = True
+    on_px = pick["part_tip"][:, None, None] & valid
+    if on_px.any():
+        rows, ii, jj = torch.nonzero(on_px, as_tuple=True)
+        bone, dist = _nearest_bone(points[rows, ii, jj], geom.joints_cam[sel][rows])
+        lost = tip[rows, bone] & (dist < PART_CAP_M)
+        removed[rows[lost], ii[lost], jj[lost]] = True
+
+    # a strip of floor round the readings that touch it
+    if has_floor and pick["floor_strip"].any():
+        on = pick["floor_strip"]
+        strip = strip_px[sel] * px
+        contact = valid & (height < CONTACT_M)
+        near = _within(border_layers(~contact, _layers_for(strip[on])), strip, u_strip[sel])
+        added |= on[:, None, None] & near & ~true_mask & (floor > 0)
+
+    new_valid = (valid & ~removed) | added
+    keep = new_valid.flatten(1).any(1) & (removed | added).flatten(1).any(1)   # changed, and not to nothing
+    if not keep.any():
+        return x, j
+    sel, rows = sel[keep], torch.nonzero(keep).flatten()
+    new_valid, added = new_valid[rows], added[rows]
+    if has_floor:
+        # added floor next to a dog reading more than the sensor's jump nearer is, as the renderer makes it
+        # (render.noise), a mixed pixel between the two depths with the sensor's probability
+        fl, d, v = floor[rows], depth[rows], valid[rows]
+        nearest = -F.max_pool2d(-torch.where(v, d, torch.full_like(d, 1e9))[:, None], 3, 1, 1)[:, 0]
+        mixed = added & (nearest < fl - _SENSOR.flying_jump) & (u_mixed[sel] < _SENSOR.flying_p)
+        m = mix[sel]
+        depth = torch.where(added, torch.where(mixed, m * fl + (1 - m) * nearest, fl), d)
+    else:
+        depth = depth[rows]
+    ref = ref0[rows].clone()
+    x, j = x.clone(), j.clone()
+    if mcfg.depth_coding == "relative":
+        for r in range(len(rows)):
+            ref[r] = torch.quantile(depth[r][new_valid[r]].double(), 0.5).float()
+        j[sel, :, 2] += ((ref0[rows] - ref) / (mcfg.offset_range_mm / 1000.0) * ((S - 1) / 2))[:, None]
+    x[sel, 0] = torch.where(new_valid, _code(depth, ref, mcfg), torch.zeros_like(depth))
+    if C > 1:
+        x[sel, -1] = new_valid.float()
+    return x, j
+
+
+def _axial_sigma(depth_m: torch.Tensor) -> torch.Tensor:
+    """The sensor's axial noise (m) at depth (m), facing the camera (render.noise.KinectV2Noise.sigma)."""
+    return _SENSOR.axial_a + _SENSOR.axial_b * (depth_m - 0.5) ** 2
 
 
 def target_maps(joints_in: np.ndarray, mcfg: HourglassConfig) -> torch.Tensor:
@@ -189,6 +469,11 @@ def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
     """The training split of cfg.data, less every k-th shard (validation), prepared for the model."""
     t_load = time.time()
     arrays = load_split(cfg.data, "train")
+    if cfg.mask_augment > 0 and "R" not in arrays:       # the floor, for degrade_masks
+        arrays |= _camera_poses(cfg.data, arrays["shard"])
+        if "R" not in arrays and rank == 0:
+            log(f"mask augmentation: no camera poses in '{cfg.data}', so no floor: the paws-on-floor, "
+                "floor-strip and dilation degradations are off")
     val_mask = arrays["shard"] % cfg.val_every_kth_shard == 0
     n_shards = len(np.unique(arrays["shard"]))
     if n_shards == 1:                          # k cannot help: a lone shard is always the validation shard
@@ -257,9 +542,12 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
         idx = _batch_indices(first, cfg.batch_size, N, cfg.seed)
         x = torch.from_numpy(train_set.inputs[idx])
         j = torch.from_numpy(train_set.joints_in[idx])
-        if cfg.augment:
+        if cfg.augment or cfg.mask_augment > 0:
             gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step * world + rank)
-            x, j = augment(x, j, gen)
+            if cfg.mask_augment > 0:         # first, in the crop the shard's geometry describes
+                x, j = degrade_masks(x, j, train_set.geometry(idx), gen, cfg.mask_augment, mcfg)
+            if cfg.augment:
+                x, j = augment(x, j, gen)
         target = target_maps(j.numpy(), mcfg).to(device)
         for group in opt.param_groups:
             group["lr"] = _lr(cfg, step)
@@ -345,6 +633,22 @@ class _RunLock:
             out.rmdir()
 
 
+
+
+def _camera_poses(data_dir, shard: np.ndarray) -> dict:
+    """R (n, 3, 3) and t (n, 3) of the samples `load_split` returned (it does not return them), from their
+    shard numbers `shard` (n,) in its order; {} when a shard lacks them (then no floor is known)."""
+    import h5py
+    starts = np.flatnonzero(np.r_[True, shard[1:] != shard[:-1]])
+    R, t = [], []
+    for k, first in enumerate(starts):
+        count = (starts[k + 1] if k + 1 < len(starts) else len(shard)) - first
+        with h5py.File(Path(data_dir) / f"shard_{int(shard[first]):05d}.h5", "r") as h:
+            if "R" not in h or "t" not in h or len(h["R"]) != count:
+                return {}
+            R.append(h["R"][:])
+            t.append(h["t"][:])
+    return {"R": np.concatenate(R).astype(np.float32), "t": np.concatenate(t).astype(np.float32)}
 
 
 def _batch_indices(first: int, batch: int, n: int, seed: int) -> np.ndarray:
