@@ -102,10 +102,11 @@ def main():
             src = resized(Path(args.recording), w, h, tmp / f"src_{size}", masks=not args.no_masks)
             for profile in args.profile:
                 for n in args.frames:
-                    rec = tiled(src, n, tmp / f"rec_{size}_{n}_{profile}")
+                    run_dir = Path(tempfile.mkdtemp(dir=tmp))        # a profile may be listed twice
+                    rec = tiled(src, n, run_dir / "rec")
                     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
                     t0 = time.perf_counter()
-                    run = subprocess.run([sys.executable, "-c", CHILD, str(rec), str(tmp / f"out_{size}_{n}_{profile}"),
+                    run = subprocess.run([sys.executable, "-c", CHILD, str(rec), str(run_dir / "out"),
                                           profile], check=True, capture_output=True, text=True)
                     wall = time.perf_counter() - t0
                     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss

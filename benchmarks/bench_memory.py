@@ -41,9 +41,13 @@ def main():
             rec = tiled(Path(args.recording), n, Path(tmp) / "rec")
             before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "rgbddog", "predict", str(rec), "--out", str(Path(tmp) / "pred"), "--refine", args.refine,
-                            "--no-meshes", "--no-overlays"], check=True, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL)
+            with open(Path(tmp) / "stderr.txt", "w+") as err:       # kept for a failure's message
+                run = subprocess.run([sys.executable, "-m", "rgbddog", "predict", str(rec), "--out", str(Path(tmp) / "pred"),
+                                      "--refine", args.refine, "--no-meshes", "--no-overlays"],
+                                     stdout=subprocess.DEVNULL, stderr=err)
+                if run.returncode:
+                    err.seek(0)
+                    sys.exit(f"predict failed (exit {run.returncode}) at {n} frames: {err.read()[-2000:]}")
             wall = time.perf_counter() - t0
             peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
             note = "" if peak > before else " (not above an earlier run's peak: run one length per call)"

@@ -370,7 +370,8 @@ def train_cmd(**options):
               help="Weights (.safetensors or a training ckpt.pt); default: the shipped CPU model.")
 @click.option("--prior", "prior_path", type=click.Path(dir_okay=False), default=None, help="Pose prior npz (default: shipped).")
 @click.option("--meshes/--no-meshes", default=True, show_default=True, help="With --refine: write meshes/NNNNNN.obj.")
-@click.option("--overlays/--no-overlays", default=True, show_default=True, help="Write overlays/NNNNNN.png.")
+@click.option("--overlays/--no-overlays", default=None, help="Write overlays/NNNNNN.png and contact_sheet.png "
+              "(default: yes, except with --profile fast: drawing them costs ~50 ms a frame).")
 @click.option("--video", default=None, help="Also write the overlays as a video: a .mp4 (needs rgbddog[video]) or .gif "
               "file name, relative to --out; frames at --fps.")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier rgbddog output in --out (whole: none of its files stay).")
@@ -393,7 +394,9 @@ def predict_cmd(input_path, out_dir, intrinsics, depth_scale, camera, model_path
     from .viz.overlay import check_video_path
     ctx = click.get_current_context()                # options given on the command line win over --profile's
     options = {k: v for k, v in options.items() if ctx.get_parameter_source(k) is not ParameterSource.DEFAULT}
-    PredictConfig.for_profile(**options)              # bad options fail before any frame is read
+    cfg = PredictConfig.for_profile(**options)        # bad options fail before any frame is read
+    if overlays is None:
+        overlays = cfg.profile != "fast"
     if video:
         check_video_path(video)
     folder = output_folder(out_dir, overwrite, {"input": str(input_path)}, OUTPUT_NAMES)   # --out checked now

@@ -22,11 +22,13 @@ SEGMENT_METHODS = ("auto", "continuity", "background", "floor")
 FRAMES = ("floor", "camera")
 
 
-#: the fields each profile sets; the rest keep their defaults (best = the defaults: the most accurate).
-#: Chosen and measured in docs/benchmarks.md "Profiles" (issue 18).
+#: the fields each profile sets; the rest keep their defaults. best = the defaults: six network passes and
+#: the full fit (H-GPLVM + mesh), the one that also gives the fitted dog (skeleton.bvh, animation.glb,
+#: meshes); balanced and fast: two passes (flip) or one, and refine.fast (joints only). Measured in
+#: docs/benchmarks.md "Profiles" (issue 18): on the synthetic test split fast's joints are as accurate.
 PROFILES = {
     "best": {},
-    "balanced": {"scales": (1.0,), "refine": "prior"},
+    "balanced": {"scales": (1.0,), "refine": "fast"},
     "fast": {"flip": False, "scales": (1.0,), "refine": "fast"},
 }
 
@@ -41,8 +43,9 @@ class PredictConfig:
     its help in the metadata, and a keyword of `rgbddog.predict`. Build one from a profile with
     `for_profile`; `profile` then names it (informational: the values are the fields)."""
     profile: str = _opt("best", "A set of the options below, measured (docs/benchmarks.md 'Profiles'): best (the "
-                        "defaults, most accurate), balanced, fast (real time on a laptop CPU); options given "
-                        "explicitly win.", choices=tuple(PROFILES))
+                        "defaults: 6 network passes, the full fit with the animated dog), balanced (2 passes, the "
+                        "fast refinement), fast (1 pass, the fast refinement: real time on a laptop CPU); options "
+                        "given explicitly win.", choices=tuple(PROFILES))
     decoder: str = _opt(DEFAULT_DECODER, "soft: sub-pixel soft-argmax (measured better); paper: argmax + "
                         "quarter-pixel offset.", choices=DECODER_NAMES)
     flip: bool = _opt(True, "Average with the mirrored crop (test-time augmentation, 2x the network time).")
