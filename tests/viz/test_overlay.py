@@ -129,7 +129,7 @@ def test_save_overlays_writes_panels_and_the_sheet_beside_them(tmp_path):
     n = 5
     depth = np.stack([(d * 1000).astype(np.uint16)] * n)
     source = open_inputs(depth, Intrinsics(W, H, 300.0, 300.0, W / 2, H / 2))
-    source.chunks = (lambda chunks: lambda k: ((f * 10, dd, m) for f, dd, m in chunks(k)))(source.chunks)  # frames 0, 10, ..
+    source.chunks = (lambda chunks: lambda k, masks=True: ((f * 10, dd, m) for f, dd, m in chunks(k, masks)))(source.chunks)  # frames 0, 10, ..
     pred = SimpleNamespace(frames=np.arange(0, 10 * n, 10), source=source,
                            joints2d=np.stack([uv] * n), scores=np.full((n, 43), 0.9), flagged=np.eye(n, dtype=bool)[1],
                            flag_reasons=("", "fit loss 3.2", "", "", ""), config=SimpleNamespace(fps=10.0))
