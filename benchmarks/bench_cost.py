@@ -15,7 +15,6 @@ Prints one row per run, and the time per frame, which should stay flat as the le
 """
 import argparse
 import json
-import os
 import resource
 import subprocess
 import sys
@@ -25,6 +24,9 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_memory import tiled  # noqa: E402  (the same symlinked recording)
 
 CHILD = r"""
 import json, sys, time
@@ -66,22 +68,6 @@ def resized(src: Path, width: int, height: int, out: Path, masks: bool) -> Path:
     cam |= {"width": width, "height": height, "fx": cam["fx"] * sx, "fy": cam["fy"] * sy,
             "cx": (cam["cx"] + 0.5) * sx - 0.5, "cy": (cam["cy"] + 0.5) * sy - 0.5}
     (out / "intrinsics.json").write_text(json.dumps(cam, indent=1))
-    return out
-
-
-def tiled(src: Path, n: int, out: Path) -> Path:
-    """n frames: src's frames repeated, as symbolic links."""
-    depth = sorted((src / "depth").glob("*.png"))
-    (out / "depth").mkdir(parents=True)
-    has_masks = (src / "mask").is_dir()
-    if has_masks:
-        (out / "mask").mkdir()
-    os.symlink((src / "intrinsics.json").resolve(), out / "intrinsics.json")
-    for k in range(n):
-        f = depth[k % len(depth)]
-        os.symlink(f.resolve(), out / "depth" / f"{k:06d}.png")
-        if has_masks:
-            os.symlink((src / "mask" / f.name).resolve(), out / "mask" / f"{k:06d}.png")
     return out
 
 

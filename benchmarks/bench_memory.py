@@ -19,14 +19,18 @@ from pathlib import Path
 
 
 def tiled(src: Path, n: int, out: Path) -> Path:
+    """n frames: src's frames repeated, as symbolic links (its mask/ too, where it has one)."""
     depth = sorted((src / "depth").glob("*.png"))
+    masks = (src / "mask").is_dir()
     (out / "depth").mkdir(parents=True)
-    (out / "mask").mkdir()
+    if masks:
+        (out / "mask").mkdir()
     shutil.copy(src / "intrinsics.json", out / "intrinsics.json")
     for k in range(n):
         f = depth[k % len(depth)]
         os.symlink(f.resolve(), out / "depth" / f"{k:06d}.png")
-        os.symlink((src / "mask" / f.name).resolve(), out / "mask" / f"{k:06d}.png")
+        if masks:
+            os.symlink((src / "mask" / f.name).resolve(), out / "mask" / f"{k:06d}.png")
     return out
 
 

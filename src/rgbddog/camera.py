@@ -167,6 +167,16 @@ CAMERA_FORMATS = ("rgbddog JSON (width, height, fx, fy, cx, cy)", "Open3D intrin
                   "OpenCV calibration YAML/XML", "Azure Kinect calibration JSON")
 
 
+def _azure_json(calibration, where: str):
+    """An Azure calibration as JSON text or bytes -> its dict (a dict passes through); bad JSON: InputError."""
+    if isinstance(calibration, (str, bytes)):
+        try:
+            return json.loads(calibration)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise InputError(f"{where} is not valid JSON") from None
+    return calibration
+
+
 def azure_depth_camera(calibration, depth_mode: str | None = None, image_size: tuple[int, int] | None = None,
                        where: str = "Azure Kinect calibration") -> tuple[Intrinsics, Distortion | None]:
     """Azure Kinect calibration JSON (text or parsed: CalibrationInformation.Cameras[], the depth camera at
@@ -177,11 +187,7 @@ def azure_depth_camera(calibration, depth_mode: str | None = None, image_size: t
     depth_mode: NFOV_UNBINNED, NFOV_2X2BINNED, WFOV_UNBINNED, WFOV_2X2BINNED or PASSIVE_IR; None: the mode
     whose resolution is image_size (W, H), else NFOV_UNBINNED (the recorder's default).
     codx, cody (the old Rational6KT model's centre of distortion, 0 for Brown-Conrady) are ignored."""
-    if isinstance(calibration, (str, bytes)):
-        try:
-            calibration = json.loads(calibration)
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise InputError(f"{where} is not valid JSON") from None
+    calibration = _azure_json(calibration, where)
     try:
         cams = calibration["CalibrationInformation"]["Cameras"]
         cam = next(c for c in cams if c.get("Location") == "CALIBRATION_CameraLocationD0")
@@ -508,11 +514,7 @@ def azure_color_camera(calibration, color_size: tuple[int, int],
     shifted by its crop offset and by -0.5 px (AZURE_COLOR_MODES); ModelParameters as for the depth camera
     (`azure_depth_camera`). Each camera's Rt is world -> camera in metres, so depth -> colour is
     Rt_colour o Rt_depth^-1."""
-    if isinstance(calibration, (str, bytes)):
-        try:
-            calibration = json.loads(calibration)
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise InputError(f"{where} is not valid JSON") from None
+    calibration = _azure_json(calibration, where)
     try:
         cams = calibration["CalibrationInformation"]["Cameras"]
     except (KeyError, TypeError):
