@@ -256,3 +256,24 @@ def test_the_builders_crop_equals_crop_image():
         d, m = crop_depth_and_mask(depth, mask, tf)
         assert np.array_equal(d, crop_image(depth, mask, tf))
         assert np.array_equal(m, crop_image(mask.astype(float), mask, tf) > 0)
+    d2, m2, full = crop_depth_and_mask(depth, mask, tf, unmasked=True)
+    assert np.array_equal(d2, d) and np.array_equal(m2, m)
+    assert np.array_equal(full[m], d[m]) and (full[~m] > 0).any()   # the same pixels, without the mask cut
+
+
+def test_keep_unmasked_stores_the_crop_before_the_mask_cut(tmp_path):
+    import h5py
+    from rgbddog.data.dataset import config_hash
+    cfg = DatasetConfig(**(SMALL | {"actions": ("walk",), "mirror": False, "crop_size": 64})).validate()
+    assert config_hash(cfg.__dict__) == config_hash({k: v for k, v in cfg.__dict__.items() if k != "keep_unmasked"})
+    kept = DatasetConfig(**(cfg.__dict__ | {"keep_unmasked": True})).validate()
+    assert config_hash(kept.__dict__) != config_hash(cfg.__dict__)
+    generate_dataset(cfg, tmp_path / "a", [0])
+    generate_dataset(kept, tmp_path / "b", [0])
+    with h5py.File(tmp_path / "a" / "shard_00000.h5") as a, h5py.File(tmp_path / "b" / "shard_00000.h5") as b:
+        assert "depth_full" not in a
+        assert np.array_equal(a["depth"][:], b["depth"][:]) and np.array_equal(a["mask"][:], b["mask"][:])
+        full, mask = b["depth_full"][:], b["mask"][:]
+        assert full.shape == b["depth"].shape and full.dtype == np.uint16
+        assert np.array_equal(full[mask], b["depth"][:][mask])
+        assert (full[~mask] > 0).mean() > 0.5                     # the floor (and the handler) around the dog

@@ -19,7 +19,8 @@ our joints found on it per frame). docs/external_meshes.md.
 Per sample a shard stores: the masked depth crop (uint16 mm, size x size),
 the dog mask crop, the crop transform (a, bx, by), J3D256, joints in camera
 space (m), their full-image pixels, the camera (intrinsics and pose), and the
-frame index; per shard the dog, motion, split and mirrored flag. Heatmaps are
+frame index (with `keep_unmasked`, also `depth_full`: the same crop before the mask cut); per shard
+the dog, motion, split and mirrored flag. Heatmaps are
 made on the fly from J3D256 (`targets.heatmaps`).
 """
 from __future__ import annotations
@@ -80,6 +81,10 @@ class DatasetConfig:
     external_meshes: tuple[str, ...] = ()    # .glb paths (as captures: relative to the working folder)
     external_clips: bool = False             # also each file's own clips, once each per file
     external_withers: tuple[float, ...] = ()  # (min, max) m, a random size per unit; empty: EXTERNAL_WITHERS
+    # also store the crop of the depth before the mask cut (`depth_full`: floor, walls, props, the handler's
+    # legs), for a depth-only input and for mask degradations that take real neighbouring readings; off by
+    # default, and off it leaves the config's hash unchanged
+    keep_unmasked: bool = False
     note: str = ""                           # free text for people; not part of the hash
 
     @staticmethod
@@ -208,7 +213,7 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
-_HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": []}
+_HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False}
 _NOT_HASHED = ("note",)
 
 
@@ -390,6 +395,8 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     rng = np.random.default_rng([cfg.seed, index, 11])      # one stream for the shard's noise, in render order
     S = cfg.crop_size
     buf = {k: [] for k in ("depth", "mask", "crop", "j256", "joints_cam", "uv", "R", "t", "frame", "camera")}
+    if cfg.keep_unmasked:
+        buf["depth_full"] = []
     if clip_views is None:
         views = render_views(dog, motion, frames, cam, poses, props, cfg.noise, noise_rng=lambda f, c: rng,
                              only_in_view=True)
@@ -399,9 +406,12 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
                              noise_rng=lambda f, c: rng, only_in_view=True)
     for v in views:
         tf = crop_transform(v.mask, S)
-        crop_d, crop_m = crop_depth_and_mask(v.depth, v.mask, tf)
+        crop_d, crop_m, crop_full = crop_depth_and_mask(v.depth, v.mask, tf, unmasked=True)
         R, t = poses[v.camera]
-        buf["depth"].append(np.clip(np.round(crop_d * 1000), 0, 65535).astype(np.uint16))
+        to_mm = lambda d: np.clip(np.round(d * 1000), 0, 65535).astype(np.uint16)
+        buf["depth"].append(to_mm(crop_d))
+        if cfg.keep_unmasked:
+            buf["depth_full"].append(to_mm(crop_full))
         buf["mask"].append(crop_m)
         buf["crop"].append([tf.a, tf.bx, tf.by])
         buf["j256"].append(normalise_joints(v.uv, v.joints_cam[:, 2], tf))
@@ -423,7 +433,7 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
             for key, vals in buf.items():
                 arr = np.asarray(vals)
                 if n == 0:
-                    arr = np.zeros((0,) + {"depth": (S, S), "mask": (S, S), "crop": (3,), "j256": (43, 3),
+                    arr = np.zeros((0,) + {"depth": (S, S), "depth_full": (S, S), "mask": (S, S), "crop": (3,), "j256": (43, 3),
                                            "joints_cam": (43, 3), "uv": (43, 2), "R": (3, 3), "t": (3,)}.get(key, ()))
                 h.create_dataset(key, data=arr, **(opts if arr.ndim > 1 else {}))
             h.attrs.update(format=FORMAT, dog=dog_name, action=action, mirrored=bool(mirrored), split=split,
@@ -436,11 +446,12 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     return final
 
 
-def crop_depth_and_mask(depth: np.ndarray, mask: np.ndarray, tf) -> tuple[np.ndarray, np.ndarray]:
+def crop_depth_and_mask(depth: np.ndarray, mask: np.ndarray, tf, unmasked: bool = False) -> tuple[np.ndarray, ...]:
     """`targets.crop_image` of the depth and of the mask in one go, equal to
     (crop_image(depth, mask, tf), crop_image(mask.astype(float), mask, tf) > 0): the crop map is
     axis-aligned, so the source column depends only on the output column and the row only on the row
-    (two 1-D index vectors instead of an (S*S, 2) inverse map, twice)."""
+    (two 1-D index vectors instead of an (S*S, 2) inverse map, twice). With `unmasked`, also the crop of
+    the whole depth (0 outside the image), the same pixels without the mask cut."""
     S = tf.size
     g = np.arange(S, dtype=np.float64)
     u = np.round((g - tf.bx) / tf.a).astype(np.int64)           # same arithmetic as CropTransform.inverse
@@ -450,8 +461,9 @@ def crop_depth_and_mask(depth: np.ndarray, mask: np.ndarray, tf) -> tuple[np.nda
     uu, vv = np.where(ok_u, u, 0), np.where(ok_v, v, 0)
     inside = ok_v[:, None] & ok_u[None, :]
     m = mask[vv[:, None], uu[None, :]] & inside
-    d = np.where(m, depth[vv[:, None], uu[None, :]], 0.0)
-    return d, m
+    full = np.where(inside, depth[vv[:, None], uu[None, :]], 0.0)
+    d = np.where(m, full, 0.0)
+    return (d, m, full) if unmasked else (d, m)
 
 
 def temp_name(final_name: str, pid: int | None = None, host: str | None = None) -> str:
