@@ -617,20 +617,25 @@ def load_sample(out_dir: Path, index: int) -> dict:
 
 
 
-def load_split(out_dir: Path, split: str | None = None, every: int = 1, offset: int = 0) -> dict[str, np.ndarray]:
+def load_split(out_dir: Path, split: str | None = None, every: int = 1, offset: int = 0,
+               unmasked: bool = False) -> dict[str, np.ndarray]:
     """Every finished shard of a dataset (optionally one split, every k-th shard) as arrays in memory:
     depth (N, S, S) uint16 mm, mask (N, S, S) bool, crop (N, 3), joints_cam (N, 43, 3) m, uv (N, 43, 2),
-    intrinsics (N, 4) fx fy cx cy, frame (N,), camera (N,), shard (N,) numbers, dog (N,) and motion (N,) names."""
+    intrinsics (N, 4) fx fy cx cy, frame (N,), camera (N,), shard (N,) numbers, dog (N,) and motion (N,) names;
+    with `unmasked`, also depth_full (N, S, S) uint16 mm (a dataset built with keep_unmasked; else InputError)."""
     import h5py
     paths = [p for p in sorted(Path(out_dir).glob("shard_*.h5")) if shard_ok(p)][offset::every]
-    parts = {k: [] for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame", "camera", "intrinsics", "shard",
-                             "dog", "motion")}
+    arrays = ("depth", "mask", "crop", "joints_cam", "uv", "frame", "camera") + (("depth_full",) if unmasked else ())
+    parts = {k: [] for k in arrays + ("intrinsics", "shard", "dog", "motion")}
     for path in paths:
         with h5py.File(path, "r") as h:
             n = int(h.attrs["samples"])
             if n == 0 or (split and h.attrs["split"] != split):
                 continue
-            for k in ("depth", "mask", "crop", "joints_cam", "uv", "frame", "camera"):
+            if unmasked and "depth_full" not in h:
+                raise InputError(f"'{path}' keeps no crops before the mask cut (depth_full): generate the dataset "
+                                 "with \"keep_unmasked\": true in its config")
+            for k in arrays:
                 parts[k].append(h[k][:])
             cam = json.loads(h.attrs["intrinsics"])
             parts["intrinsics"].append(np.tile([cam["fx"], cam["fy"], cam["cx"], cam["cy"]], (n, 1)))

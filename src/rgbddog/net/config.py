@@ -35,6 +35,12 @@ class HourglassConfig:
     # "relative": (depth - median dog depth) and the mask in, every joint over +-offset_range_mm.
     depth_coding: str = "paper"
     offset_range_mm: float = 2000.0
+    # what the network sees of the crop (net.infer.prepare_frame, net.train.prepare): "masked": the dog's
+    # readings only (the mask cuts); "depth_only": every reading in the crop, floor and props too, the mask
+    # only placing the crop and the reference depth, so a segmenter's ragged border matters less
+    input: str = "masked"
+
+    INPUTS = ("masked", "depth_only")
 
     @property
     def in_channels(self) -> int:
@@ -49,8 +55,9 @@ class HourglassConfig:
 
     @staticmethod
     def _configs() -> dict:
-        return {"paper": HourglassConfig(), "cpu_small": HourglassConfig.cpu_small(),
-                "cpu_medium": replace(HourglassConfig.cpu_small(), features=128)}
+        medium = replace(HourglassConfig.cpu_small(), features=128)
+        return {"paper": HourglassConfig(), "cpu_small": HourglassConfig.cpu_small(), "cpu_medium": medium,
+                "cpu_medium_depth": replace(medium, input="depth_only")}
 
     @staticmethod
     def named(name: str) -> "HourglassConfig":
@@ -63,8 +70,17 @@ class HourglassConfig:
     def name_of(config: "HourglassConfig | dict") -> str | None:
         """The name `named` gives this config (a dataclass or its asdict, e.g. from a checkpoint), or None."""
         from dataclasses import asdict
-        d = asdict(config) if isinstance(config, HourglassConfig) else dict(config)
+        try:
+            d = asdict(config if isinstance(config, HourglassConfig) else HourglassConfig.from_dict(config))
+        except TypeError:                  # keys of no config of ours
+            return None
         return next((n for n, c in HourglassConfig._configs().items() if asdict(c) == d), None)
+
+    @staticmethod
+    def from_dict(d: dict) -> "HourglassConfig":
+        """A config as `asdict` wrote it; fields it predates take their defaults (a file written before
+        `input` existed is a "masked" model). Unknown keys: TypeError."""
+        return HourglassConfig(**d)
 
     @property
     def heatmap_size(self) -> int:
@@ -105,7 +121,8 @@ class TrainConfig:
     mask_augment: float = field(default=0.0, metadata={
         "help": "Probability (0-1) that a sample's mask is degraded as segmenters make them: eroded or dilated "
                 "1-2 px, holes, paw pixels near the floor lost, a tail tip or lower leg lost, a strip of floor "
-                "added (0 = the renderer's exact masks)."})
+                "added (0 = the renderer's exact masks). For a depth_only model (the mask only places the crop): "
+                "the reference depth moved by ~3 cm with this probability."})
     coord_weight: float = field(default=0.0, metadata={
         "help": "> 0: add this x the local soft-argmax L1 (map pixels) to the heatmap MSE (0 = the paper's loss)."})
     init_from: str = field(default="", metadata={

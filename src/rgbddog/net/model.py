@@ -151,14 +151,15 @@ def _checked_config(cfg: dict) -> HourglassConfig:
     100 GB model)."""
     if not isinstance(cfg, dict):
         raise ValueError("its config is not a JSON object")
-    c = HourglassConfig(**cfg)
+    c = HourglassConfig.from_dict(cfg)
     ints = dict(stacks=(1, 8), features=(4, 1024), depth=(1, 6), input_size=(16, 1024))
     for name, (lo, hi) in ints.items():
         v = getattr(c, name)
         if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
             raise ValueError(f"config {name}={v!r} is outside {lo}..{hi}")
     if c.features % 4 or c.input_size % 2 ** (c.depth + 2) or c.out_maps != 3 * 43 or \
-            c.depth_coding not in ("paper", "relative") or not 0 < float(c.offset_range_mm) < 1e6:
+            c.depth_coding not in ("paper", "relative") or not 0 < float(c.offset_range_mm) < 1e6 or \
+            c.input not in HourglassConfig.INPUTS or (c.input == "depth_only" and c.depth_coding != "relative"):
         raise ValueError(f"config {cfg} is not a valid rgbddog architecture")
     return c
 

@@ -81,11 +81,22 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
     if S != mcfg.input_size:
         raise InputError(f"dataset crops are {S}x{S} but the model takes {mcfg.input_size}: "
                          "set crop_size in the dataset config to the model's input_size")
-    depth_m = arrays["depth"].astype(np.float32) / 1000.0
-    n = len(depth_m)
-    ref = np.array([reference_depth(depth_m[i], arrays["mask"][i]) if (arrays["mask"][i] & (depth_m[i] > 0)).any()
-                    else arrays["joints_cam"][i, 0, 2] for i in range(n)])
-    inputs = depth_input(depth_m, arrays["mask"], mcfg.depth_coding, mcfg.offset_range_mm, ref_depth_m=ref)
+    depth_only = mcfg.input == "depth_only"     # every reading of the crop in; the mask gave the crop and ref
+    if depth_only and "depth_full" not in arrays:
+        raise InputError("a depth_only model needs the crops before the mask cut, which this dataset does not "
+                         "keep: generate one with \"keep_unmasked\": true in its config")
+    n = len(arrays["depth"])
+    ref = np.empty(n)
+    inputs = np.empty((n, mcfg.in_channels, S, S), np.float32)
+    for k in range(0, n, 2048):             # in chunks: the float copies of 50k crops would be ~10 GB at once
+        part = slice(k, min(k + 2048, n))
+        depth_m, mask = arrays["depth"][part].astype(np.float32) / 1000.0, arrays["mask"][part]
+        ref[part] = [reference_depth(d, m) if (m & (d > 0)).any() else jc for d, m, jc in
+                     zip(depth_m, mask, arrays["joints_cam"][part, 0, 2])]
+        if depth_only:
+            depth_m = arrays["depth_full"][part].astype(np.float32) / 1000.0
+            mask = depth_m > 0
+        inputs[part] = depth_input(depth_m, mask, mcfg.depth_coding, mcfg.offset_range_mm, ref_depth_m=ref[part])
     joints_in = np.empty((n, 43, 3), np.float32)
     for i in range(n):
         tf = CropTransform(*arrays["crop"][i], S)
@@ -383,6 +394,56 @@ def degrade_masks(x: torch.Tensor, j: torch.Tensor, geom: CropGeometry, gen: tor
     return x, j
 
 
+#: What a segmenter's mask changes in a depth_only input besides the crop's place and size (`augment`'s
+#: scale and shift): the reference depth, the median of the mask's readings, by ~1-3 cm (a strip of floor
+#: taken, a leg lost)
+REF_JITTER_M = 0.03
+#: The shards' scenes have a floor, the handler's legs and nothing behind the dog (no reading above the
+#: floor's far edge); real rooms have walls and corners there, which a depth_only input sees: with this chance per sample, one or two planes (a wall,
+#: a corner) this far behind the dog's farthest reading (m), tilted by up to WALL_TILT m across the crop
+#: (less where that would bring the plane within WALL_CLEAR of the dog)
+WALL_P, WALL_BEHIND_M, WALL_TILT, WALL_CLEAR = 0.5, (0.1, 1.2), 0.6, 0.05
+
+
+def depth_only_augment(x: torch.Tensor, j: torch.Tensor, dog: torch.Tensor, gen: torch.Generator, p: float,
+                       mcfg: HourglassConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """depth_only inputs (B, 2, S, S), joints in input pixels (B, 43, 3) and the dog's mask in the crop
+    (B, S, S) bool -> the same inputs and joints (new tensors) with, for each sample with probability `p`:
+    the reference depth moved by N(0, REF_JITTER_M) m (the depth channel and the joints' depth coordinate
+    together; readings clipped at +-1 stay clipped); and then, with probability WALL_P, a wall or a corner
+    behind the dog (a pixel takes the nearer of its reading and the planes'; the planes stay behind the
+    dog, so the dog is not touched). Draws in a fixed order, for every sample."""
+    B, _, S, _ = x.shape
+    u = lambda *shape: torch.rand(*shape, generator=gen)
+    r = mcfg.offset_range_mm / 1000.0
+    on = u(B) < p
+    delta = torch.randn(B, generator=gen) * REF_JITTER_M * on / r
+    wall_on = on & (u(B) < WALL_P)
+    corner = u(B) < 0.5
+    behind = (WALL_BEHIND_M[0] + (WALL_BEHIND_M[1] - WALL_BEHIND_M[0]) * u(B, 2)) / r
+    tilt = (u(B, 2, 2) * 2 - 1) * torch.clamp(behind - WALL_CLEAR / r, max=WALL_TILT / r)[..., None]
+    x, j = x.clone(), j.clone()
+    readings = x[:, -1] > 0
+    shifted = x[:, 0] - delta[:, None, None]
+    x[:, 0] = torch.where(readings & (x[:, 0].abs() < 1), shifted.clamp(-1, 1), x[:, 0])
+    j[..., 2] -= (delta * ((S - 1) / 2))[:, None]
+    if wall_on.any():
+        on_dog = dog & readings
+        far = torch.where(on_dog, x[:, 0], torch.full_like(x[:, 0], -1.0)).flatten(1).max(1).values   # (B,)
+        g = torch.linspace(-0.5, 0.5, S)
+        planes = far[:, None, None, None] + behind[:, :, None, None] \
+            + tilt[:, :, 0, None, None] * g[None, None, None, :] + tilt[:, :, 1, None, None] * g[None, None, :, None]
+        second = torch.where(corner[:, None, None], planes[:, 1], torch.full_like(planes[:, 1], 9.0))
+        # coded like the input: a wall more than the coding's range behind reads as +1 (clipped), as a
+        # room's far walls do in a real recording, where every pixel above the floor has a reading
+        wall = torch.minimum(planes[:, 0], second).clamp(max=1.0)     # (B, S, S)
+        seen = wall_on[:, None, None].expand_as(wall)
+        nearer = torch.where(readings, torch.minimum(x[:, 0], wall), wall)
+        x[:, 0] = torch.where(seen, nearer, x[:, 0])
+        x[:, 1] = torch.where(seen, torch.ones_like(x[:, 1]), x[:, 1])
+    return x, j
+
+
 def _axial_sigma(depth_m: torch.Tensor) -> torch.Tensor:
     """The sensor's axial noise (m) at depth (m), facing the camera (render.noise.KinectV2Noise.sigma)."""
     return _SENSOR.axial_a + _SENSOR.axial_b * (depth_m - 0.5) ** 2
@@ -458,7 +519,7 @@ def _read_checkpoint(path: Path, cfg: TrainConfig, mcfg: HourglassConfig) -> dic
     if not isinstance(ck, dict):
         raise InputError(f"checkpoint '{path}' is corrupt (not a training checkpoint): delete it to start over")
     made_with = ck.get("model_config")
-    if isinstance(made_with, dict) and made_with != asdict(mcfg):
+    if isinstance(made_with, dict) and not _same_config(made_with, mcfg):
         name = HourglassConfig.name_of(made_with)
         raise InputError(f"checkpoint in '{path.parent}' was made with model {name or '(a config with no name)'}, "
                          f"not {cfg.model}: " + (f"use --model {name} to resume, " if name else "")
@@ -469,7 +530,7 @@ def _read_checkpoint(path: Path, cfg: TrainConfig, mcfg: HourglassConfig) -> dic
 def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
     """The training split of cfg.data, less every k-th shard (validation), prepared for the model."""
     t_load = time.time()
-    arrays = load_split(cfg.data, "train")
+    arrays = load_split(cfg.data, "train", unmasked=mcfg.input == "depth_only")
     if cfg.mask_augment > 0 and "R" not in arrays:       # the floor, for degrade_masks
         arrays |= _camera_poses(cfg.data, arrays["shard"])
         if "R" not in arrays and rank == 0:
@@ -495,6 +556,14 @@ def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
     return train_set, val_set, N
 
 
+def _same_config(made_with: dict, mcfg: HourglassConfig) -> bool:
+    """A checkpoint's config (asdict) is mcfg's; fields it predates count as their defaults."""
+    try:
+        return HourglassConfig.from_dict(made_with) == mcfg
+    except TypeError:
+        return False
+
+
 def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) -> Path:
     model = StackedHourglass(mcfg).to(device, memory_format=torch.channels_last)
     use_bf16 = cfg.bf16 and fast_bf16(device)
@@ -515,10 +584,13 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
             log(f"resumed from {ckpt_path} at step {step} ({elapsed / 3600:.2f} h trained)")
     elif cfg.init_from:
         start = load_model(cfg.init_from)
-        widen = start.cfg != mcfg
-        if widen and not (replace(start.cfg, features=mcfg.features) == mcfg and mcfg.features > start.cfg.features):
+        # the same weights' shapes whatever the input (masked or depth_only: two channels either way)
+        widen = replace(start.cfg, input=mcfg.input) != mcfg
+        if widen and not (replace(start.cfg, features=mcfg.features, input=mcfg.input) == mcfg
+                          and mcfg.features > start.cfg.features):
             raise InputError(f"--init-from '{cfg.init_from}' is a different model config than '{cfg.model}' "
-                             "(only a wider version of the same config can start from it)")
+                             "(only a wider version of the same config, or the same with another input, can "
+                             "start from it)")
         # a wider model starts with the same maps (model.widen_state)
         model.load_state_dict(widen_state(start.state_dict(), model) if widen else start.state_dict())
         if rank == 0:
@@ -545,7 +617,9 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
         j = torch.from_numpy(train_set.joints_in[idx])
         if cfg.augment or cfg.mask_augment > 0:
             gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step * world + rank)
-            if cfg.mask_augment > 0:         # first, in the crop the shard's geometry describes
+            if cfg.mask_augment > 0 and mcfg.input == "depth_only":
+                x, j = depth_only_augment(x, j, train_set.geometry(idx).mask, gen, cfg.mask_augment, mcfg)
+            elif cfg.mask_augment > 0:       # first, in the crop the shard's geometry describes
                 x, j = degrade_masks(x, j, train_set.geometry(idx), gen, cfg.mask_augment, mcfg)
             if cfg.augment:
                 x, j = augment(x, j, gen)

@@ -1,0 +1,131 @@
+"""The depth_only input (HourglassConfig.input): every reading of the crop in, the mask only placing the
+crop and the reference depth."""
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+import torch
+
+from rgbddog.data.dataset import DatasetConfig, generate_dataset, load_split
+from rgbddog.errors import InputError
+from rgbddog.net.config import HourglassConfig, TrainConfig
+from rgbddog.net.infer import prepare_frame
+from rgbddog.net.model import StackedHourglass, load_model
+from rgbddog.net.train import depth_only_augment, prepare, train
+
+
+@pytest.fixture(scope="module")
+def unmasked_data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds_full")
+    cfg = DatasetConfig(dogs=("beagle",), actions=("walk", "sit"), seconds=0.5, frame_step=10, cameras=3,
+                        mirror=False, noise="kinect_v2", crop_size=128, keep_unmasked=True).validate()
+    generate_dataset(cfg, out, list(range(len(cfg.units()))))
+    return out
+
+
+def test_the_named_config_and_files_written_before_the_field():
+    depth = HourglassConfig.named("cpu_medium_depth")
+    assert depth.input == "depth_only" and depth.in_channels == 2
+    old = asdict(HourglassConfig.named("cpu_medium"))
+    del old["input"]                                   # a file written before `input` existed
+    assert HourglassConfig.name_of(old) == "cpu_medium"
+    assert HourglassConfig.name_of({"no_such_field": 1}) is None
+
+
+def test_prepare_takes_every_reading_and_the_masked_reference(unmasked_data):
+    arrays = load_split(unmasked_data, "train", unmasked=True)
+    masked = prepare(arrays, HourglassConfig.named("cpu_medium"))
+    full = prepare(arrays, HourglassConfig.named("cpu_medium_depth"))
+    assert np.array_equal(masked.ref_depth, full.ref_depth) and np.array_equal(masked.joints_in, full.joints_in)
+    dog = masked.inputs[:, 1] > 0
+    assert np.array_equal(full.inputs[:, 0][dog], masked.inputs[:, 0][dog])     # the dog's readings as before
+    assert np.array_equal(full.inputs[:, 1] > 0, arrays["depth_full"] > 0)     # every reading counts
+    assert (full.inputs[:, 1] > 0).sum() > 1.5 * dog.sum()                     # the floor round the dog
+    with pytest.raises(InputError, match="keep_unmasked"):
+        prepare(load_split(unmasked_data, "train"), HourglassConfig.named("cpu_medium_depth"))
+
+
+def test_a_dataset_without_the_unmasked_crops_is_a_one_line_error(tmp_path):
+    cfg = DatasetConfig(dogs=("beagle",), actions=("walk",), seconds=0.5, frame_step=10, cameras=1,
+                        mirror=False, noise="none", crop_size=64).validate()
+    generate_dataset(cfg, tmp_path, [0])
+    with pytest.raises(InputError, match='"keep_unmasked": true'):
+        load_split(tmp_path, unmasked=True)
+
+
+def _inputs(S):
+    x = torch.zeros(6, 2, S, S)
+    x[:, 0, 20:60, 30:90] = torch.rand(6, 40, 60) * 0.6 - 0.3          # the dog, within the coded range
+    x[:, 0, 100:128] = torch.linspace(0.2, 0.6, 28)[:, None]           # floor below it
+    x[:, 0, 0:4] = 1.0                                                 # far away, clipped
+    x[:, 1] = (x[:, 0] != 0).float()
+    dog = torch.zeros(6, S, S, dtype=torch.bool)
+    dog[:, 20:60, 30:90] = True
+    return x, dog
+
+
+def test_the_reference_moves_the_depth_channel_and_the_joints_together(monkeypatch):
+    import rgbddog.net.train as train_module
+    monkeypatch.setattr(train_module, "WALL_P", 0.0)
+    mcfg = HourglassConfig.named("cpu_medium_depth")
+    S = mcfg.input_size
+    gen = torch.Generator().manual_seed(0)
+    x, dog = _inputs(S)
+    j = torch.rand(6, 43, 3) * (S - 1)
+    same_x, same_j = depth_only_augment(x, j, dog, gen, 0.0, mcfg)
+    assert torch.equal(same_x, x) and torch.equal(same_j, j)
+    xj, jj = depth_only_augment(x, j, dog, gen, 1.0, mcfg)
+    dx = (xj[:, 0, 20:60, 30:90] - x[:, 0, 20:60, 30:90]).flatten(1)
+    dz = (jj[..., 2] - j[..., 2])
+    assert torch.allclose(dx, dx[:, :1].expand_as(dx), atol=1e-6) and (dx[:, 0].abs() > 0).all()
+    assert torch.allclose(dx[:, 0] * (S - 1) / 2, dz[:, 0], atol=1e-4)      # a joint keeps its depth in the input
+    assert torch.equal(xj[:, 0, 0:4], x[:, 0, 0:4]) and torch.equal(xj[:, 1], x[:, 1])
+    assert torch.equal(jj[..., :2], j[..., :2])
+
+
+def test_walls_stand_behind_the_dog(monkeypatch):
+    import rgbddog.net.train as train_module
+    monkeypatch.setattr(train_module, "WALL_P", 1.0)
+    monkeypatch.setattr(train_module, "REF_JITTER_M", 0.0)
+    mcfg = HourglassConfig.named("cpu_medium_depth")
+    S = mcfg.input_size
+    x, dog = _inputs(S)
+    j = torch.rand(6, 43, 3) * (S - 1)
+    xw, jw = depth_only_augment(x, j, dog, torch.Generator().manual_seed(1), 1.0, mcfg)
+    assert torch.equal(xw[:, :, 20:60, 30:90], x[:, :, 20:60, 30:90]) and torch.equal(jw, j)   # the dog untouched
+    new = (xw[:, 0] != x[:, 0]) | (xw[:, 1] != x[:, 1])
+    far = x[:, 0, 20:60, 30:90].flatten(1).max(1).values
+    clear = train_module.WALL_CLEAR / (mcfg.offset_range_mm / 1000) - 1e-6
+    assert new.flatten(1).any(1).all()                                 # every sample got its wall ...
+    assert (xw[:, 1] == 1).all()                                       # ... and every pixel a reading (+1: far)
+    assert (xw[:, 0][new] >= (far[:, None, None].expand_as(new))[new] + clear).all()
+    assert (xw[:, 1][new] == 1).all() and (xw[:, 0] <= x[:, 0] + 1e-6)[x[:, 1] > 0].all()   # only ever nearer
+
+
+def test_prepare_frame_keeps_the_floor_for_a_depth_only_model():
+    depth = np.full((424, 512), 3.0)                                   # the floor and a wall: readings everywhere
+    depth[200:240, 230:290] = 2.0                                      # the dog
+    mask = np.zeros(depth.shape, bool)
+    mask[200:240, 230:290] = True
+    masked = StackedHourglass(HourglassConfig.named("cpu_small"))
+    full = StackedHourglass(HourglassConfig(**(asdict(masked.cfg) | {"input": "depth_only"})))
+    xm, tf_m, ref_m = prepare_frame(depth, mask, masked)
+    xf, tf_f, ref_f = prepare_frame(depth, mask, full)
+    assert tf_m == tf_f and ref_m == ref_f == 2.0                      # the mask placed the crop and the reference
+    assert (xm[1] > 0).mean() < 0.9 and (xf[1] > 0).all()
+    assert np.array_equal(xf[0][xm[1] > 0], xm[0][xm[1] > 0])
+    assert np.allclose(xf[0][xm[1] == 0], 1.0)                         # 1 m behind the dog: the coding's edge
+
+
+def test_a_depth_only_model_trains_from_a_masked_models_weights(unmasked_data, tmp_path):
+    base = dict(data=str(unmasked_data), steps=2, batch_size=4, eval_every=2, val_every_kth_shard=2,
+                val_samples=8, warmup_steps=1)
+    first = train(TrainConfig(out=str(tmp_path / "a"), model="cpu_medium", **base), log=lambda s: None)
+    msgs = []
+    out = train(TrainConfig(out=str(tmp_path / "b"), model="cpu_medium_depth", init_from=str(first),
+                            mask_augment=0.5, **base), log=msgs.append)
+    assert any("starting from the weights" in m and "widened" not in m for m in msgs)
+    assert load_model(out).cfg == HourglassConfig.named("cpu_medium_depth")
+    # its checkpoint resumes as cpu_medium_depth and is refused as cpu_medium, naming the model
+    with pytest.raises(InputError, match="use --model cpu_medium_depth to resume"):
+        train(TrainConfig(out=str(tmp_path / "b"), model="cpu_medium", **(base | {"steps": 3})), log=lambda s: None)
