@@ -96,7 +96,8 @@ class TrainConfig:
     help is the field's metadata; fields without a default are required."""
     data: str = field(metadata={"help": "Dataset folder (rgbddog dataset generate)."})
     out: str = field(metadata={"help": "Run folder; rerun with the same folder to resume."})
-    model: str = field(default="cpu_small", metadata={"help": "Network: paper, cpu_small, cpu_medium or cpu_medium_depth (docs/network.md)."})
+    model: str = field(default="cpu_small", metadata={
+        "help": "Network: paper, cpu_small, cpu_medium or cpu_medium_depth (docs/network.md)."})
     steps: int = field(default=12000, metadata={"help": "Training steps (the length of the cosine schedule)."})
     batch_size: int = field(default=16, metadata={"help": "Samples per step (per process under torchrun)."})
     lr: float = field(default=1e-3, metadata={
