@@ -277,3 +277,20 @@ def test_keep_unmasked_stores_the_crop_before_the_mask_cut(tmp_path):
         assert full.shape == b["depth"].shape and full.dtype == np.uint16
         assert np.array_equal(full[mask], b["depth"][:][mask])
         assert (full[~mask] > 0).mean() > 0.5                     # the floor (and the handler) around the dog
+
+
+def test_a_coat_changes_our_dogs_surface_not_their_joints(tmp_path):
+    import h5py
+    from rgbddog.data.dataset import config_hash
+    cfg = DatasetConfig(**(SMALL | {"actions": ("walk",), "mirror": False, "crop_size": 64})).validate()
+    furry = DatasetConfig(**(cfg.__dict__ | {"coat_m": (0.02, 0.04)})).validate()
+    assert config_hash(cfg.__dict__) == config_hash(cfg.__dict__ | {"coat_m": []})
+    assert config_hash(furry.__dict__) != config_hash(cfg.__dict__)
+    generate_dataset(cfg, tmp_path / "a", [0])
+    generate_dataset(furry, tmp_path / "b", [0])
+    with h5py.File(tmp_path / "a" / "shard_00000.h5") as a, h5py.File(tmp_path / "b" / "shard_00000.h5") as b:
+        assert 0.02 <= b.attrs["coat_m"] <= 0.04 and "coat_m" not in a.attrs
+        assert np.array_equal(a["joints_cam"][:], b["joints_cam"][:])
+        assert b["mask"][:].sum() > a["mask"][:].sum()                 # a bigger silhouette
+    with pytest.raises(InputError, match="coat_m"):
+        DatasetConfig(**(cfg.__dict__ | {"coat_m": (0.05, 0.01)})).validate()

@@ -85,6 +85,9 @@ class DatasetConfig:
     # legs), for a depth-only input and for mask degradations that take real neighbouring readings; off by
     # default, and off it leaves the config's hash unchanged
     keep_unmasked: bool = False
+    # a coat on our own dogs (not the external meshes): each unit draws a fur length log-uniformly from
+    # [min, max] m (body.coat); empty: none, and the config's hash unchanged
+    coat_m: tuple[float, ...] = ()
     note: str = ""                           # free text for people; not part of the hash
 
     @staticmethod
@@ -101,7 +104,7 @@ class DatasetConfig:
         if unknown:
             raise InputError(f"dataset config: unknown key(s) {unknown}; valid: {sorted(known)}")
         for k in ("dogs", "actions", "captures", "test_dogs", "test_actions", "camera_distance", "camera_elevation",
-                  "external_meshes", "external_withers"):
+                  "external_meshes", "external_withers", "coat_m"):
             if k in d:
                 d[k] = tuple(d[k])
         cfg = DatasetConfig(**d)
@@ -130,6 +133,9 @@ class DatasetConfig:
                                           and 0.1 <= self.external_withers[0] <= self.external_withers[1] <= 1.5):
             raise InputError(f"dataset config: external_withers must be [min, max] metres within 0.1..1.5, "
                              f"got {list(self.external_withers)}")
+        if self.coat_m and not (len(self.coat_m) == 2 and 0 < self.coat_m[0] <= self.coat_m[1] <= 0.15):
+            raise InputError(f"dataset config: coat_m must be [min, max] metres within 0..0.15, e.g. [0.003, 0.04]; "
+                             f"got {list(self.coat_m)}")
         return self
 
     def units(self) -> list[tuple[str, str, bool]]:
@@ -213,7 +219,8 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
-_HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False}
+_HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False,
+                  "coat_m": []}
 _NOT_HASHED = ("note",)
 
 
@@ -348,6 +355,12 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
         extra_attrs["withers"] = scale * ext.withers_height
     else:
         dog = _cached_dog(dog_name)
+        if cfg.coat_m:
+            from ..body.coat import coated
+            rng_coat = np.random.default_rng([cfg.seed, index, 23])
+            length = float(np.exp(rng_coat.uniform(np.log(cfg.coat_m[0]), np.log(cfg.coat_m[1]))))
+            dog = coated(dog, length, rng_coat)
+            extra_attrs["coat_m"] = length
     if action.startswith(CLIP):
         # the file's own clip, its own skinning; our joints found on it per frame (motion.external_bind)
         from ..io.glb_skinned import clip_duration
