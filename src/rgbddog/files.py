@@ -32,6 +32,15 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write(path, lambda f: f.write(text.encode()))
 
 
+def atomic_write_lines(path: str | os.PathLike, lines) -> Path:
+    """`atomic_write_text` of "".join(lines) without building it: the lines (str, each with its own
+    newline) are encoded and written as they come, so a long recording's CSV or BVH takes no memory."""
+    def write(f):
+        for line in lines:
+            f.write(line.encode())
+    return atomic_write(path, write)
+
+
 def atomic_savez(path: str | os.PathLike, **arrays) -> Path:
     """np.savez_compressed to `path` (no pickled objects: plain arrays only)."""
     import numpy as np

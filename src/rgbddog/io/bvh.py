@@ -28,7 +28,7 @@ import numpy as np
 from ..body.motion import Motion
 from ..body.rotations import euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
 from ..errors import InputError
-from ..files import atomic_write_text
+from ..files import atomic_write_lines
 from ..body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TRANSLATING_JOINTS
 
 
@@ -227,6 +227,11 @@ def _fmt(v, digits: int = 8) -> str:
 
 def bvh_text(motion: Motion, rotation_order: str = "ZXY") -> str:
     """BVH text for a motion of our skeleton (see the module doc for conventions)."""
+    return "".join(bvh_lines(motion, rotation_order))
+
+
+def bvh_lines(motion: Motion, rotation_order: str = "ZXY"):
+    """`bvh_text` as lines (each with its newline), the motion's generated frame by frame."""
     children = {j: [c for c in range(NUM_JOINTS) if PARENTS[c] == j] for j in range(NUM_JOINTS)}
     rot_ch = " ".join(f"{a}rotation" for a in rotation_order)
     pos_ch = "Xposition Yposition Zposition"
@@ -257,22 +262,24 @@ def bvh_text(motion: Motion, rotation_order: str = "ZXY") -> str:
         for c in children[j]:
             walk(c)
     walk(0)
-    euler = matrix_to_euler(quat_to_matrix(motion.quats), rotation_order)   # (F, 43, 3)
     lines += ["MOTION", f"Frames: {motion.num_frames}", f"Frame Time: {motion.frame_time:.8f}"]
-    for f in range(motion.num_frames):
-        row = []
-        for j in order:
-            if j == 0:
-                row.append(_fmt(motion.root_pos[f]))
-            elif j in TRANSLATING_JOINTS:      # the full local translation: OFFSET + ours
-                row.append(_fmt(motion.offsets[j] + motion.translations[f, j]))
-            row.append(_fmt(euler[f, j], 7))
-        lines.append(" ".join(row))
-    return "\n".join(lines) + "\n"
+    yield from (line + "\n" for line in lines)
+    for start in range(0, motion.num_frames, 256):           # the Euler angles a block of frames at a time
+        euler = matrix_to_euler(quat_to_matrix(motion.quats[start:start + 256]), rotation_order)   # (B, 43, 3)
+        for b in range(len(euler)):
+            f = start + b
+            row = []
+            for j in order:
+                if j == 0:
+                    row.append(_fmt(motion.root_pos[f]))
+                elif j in TRANSLATING_JOINTS:      # the full local translation: OFFSET + ours
+                    row.append(_fmt(motion.offsets[j] + motion.translations[f, j]))
+                row.append(_fmt(euler[b, j], 7))
+            yield " ".join(row) + "\n"
 
 
 def write_bvh(path: str | os.PathLike, motion: Motion, rotation_order: str = "ZXY") -> None:
-    atomic_write_text(path, bvh_text(motion, rotation_order))
+    atomic_write_lines(path, bvh_lines(motion, rotation_order))
 
 
 def neutral_motion(dog) -> Motion:

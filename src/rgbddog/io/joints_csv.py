@@ -12,7 +12,7 @@ import numpy as np
 
 from ..body.skeleton import JOINT_NAMES, NUM_JOINTS
 from ..errors import InputError
-from ..files import atomic_write_text
+from ..files import atomic_write_lines
 
 
 GT_PREFIX, GT_FIELDS = ["frame", "in_view"], ("x", "y", "z", "u", "v")
@@ -23,31 +23,36 @@ def header(prefix: list[str], fields: tuple[str, ...]) -> list[str]:
 
 
 def write_joints3d(path: Path, frames, joints_cam, score, extra: dict[str, np.ndarray] | None = None) -> None:
-    """extra: per-frame columns appended after the joints (e.g. fit_loss, flagged)."""
+    """extra: per-frame columns appended after the joints (e.g. fit_loss, flagged). Written row by row."""
     extra = extra or {}
-    rows = [",".join(header(["frame"], ("x", "y", "z", "score")) + list(extra))]
-    for k, (f, j, s) in enumerate(zip(frames, joints_cam, score)):
-        vals = np.concatenate([j, s[:, None]], 1).reshape(-1)
-        rows.append(f"{int(f)}," + ",".join(f"{v:.6f}" for v in vals) + "".join(f",{c[k]:.6g}" for c in extra.values()))
-    atomic_write_text(path, "\n".join(rows) + "\n")
+
+    def lines():
+        yield ",".join(header(["frame"], ("x", "y", "z", "score")) + list(extra)) + "\n"
+        for k, (f, j, s) in enumerate(zip(frames, joints_cam, score)):
+            vals = np.concatenate([j, s[:, None]], 1).reshape(-1)
+            yield (f"{int(f)}," + ",".join(f"{v:.6f}" for v in vals)
+                   + "".join(f",{c[k]:.6g}" for c in extra.values()) + "\n")
+    atomic_write_lines(path, lines())
 
 
 def write_joints2d(path: Path, frames, uv, score, mask_area) -> None:
-    rows = [",".join(header(["frame", "mask_area"], ("u", "v", "score")))]
-    for f, p, s, a in zip(frames, uv, score, mask_area):
-        vals = np.concatenate([p, s[:, None]], 1).reshape(-1)
-        rows.append(f"{int(f)},{int(a)}," + ",".join(f"{v:.3f}" for v in vals))
-    atomic_write_text(path, "\n".join(rows) + "\n")
+    def lines():
+        yield ",".join(header(["frame", "mask_area"], ("u", "v", "score"))) + "\n"
+        for f, p, s, a in zip(frames, uv, score, mask_area):
+            vals = np.concatenate([p, s[:, None]], 1).reshape(-1)
+            yield f"{int(f)},{int(a)}," + ",".join(f"{v:.3f}" for v in vals) + "\n"
+    atomic_write_lines(path, lines())
 
 
 def write_gt(path: Path, frames, in_view, joints_cam, uv) -> None:
     """gt.csv: frames (F,), in_view (F,) bool (every joint inside the image), joints (F, 43, 3) camera
     frame metres, pixels (F, 43, 2)."""
-    rows = [",".join(header(GT_PREFIX, GT_FIELDS))]
-    for f, ok, j, p in zip(frames, in_view, joints_cam, uv):
-        vals = np.concatenate([j, p], -1).reshape(-1)
-        rows.append(f"{int(f)},{int(ok)}," + ",".join(f"{v:.6f}" for v in vals))
-    atomic_write_text(path, "\n".join(rows) + "\n")
+    def lines():
+        yield ",".join(header(GT_PREFIX, GT_FIELDS)) + "\n"
+        for f, ok, j, p in zip(frames, in_view, joints_cam, uv):
+            vals = np.concatenate([j, p], -1).reshape(-1)
+            yield f"{int(f)},{int(ok)}," + ",".join(f"{v:.6f}" for v in vals) + "\n"
+    atomic_write_lines(path, lines())
 
 
 def read_table(path: Path, prefix: list[str], fields: tuple[str, ...]) -> dict[str, np.ndarray]:
