@@ -544,10 +544,12 @@ def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
     if val_mask.all() or not val_mask.any():
         raise InputError(f"--val-every-kth-shard {cfg.val_every_kth_shard} leaves {int((~val_mask).sum())} training "
                          f"and {int(val_mask.sum())} validation samples in '{cfg.data}': choose k so both have some")
-    train_set = prepare({k: v[~val_mask] for k, v in arrays.items()}, mcfg)
     val_idx = np.flatnonzero(val_mask)
     val_idx = val_idx[np.random.default_rng(cfg.seed).permutation(len(val_idx))[:cfg.val_samples]]
     val_set = prepare({k: v[val_idx] for k, v in arrays.items()}, mcfg)
+    for k in list(arrays):           # one array copied at a time: the peak stays near the data's own size
+        arrays[k] = arrays[k][~val_mask]
+    train_set = prepare(arrays, mcfg)
     del arrays
     N = len(train_set.inputs)
     if rank == 0:
