@@ -108,9 +108,29 @@ def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: Fi
         flagged[start:hi] = res.flagged[new]
         held = {i: c for i, c in held.items() if i >= hi - OVERLAP}
         start = hi
+        _trim_heap()
         if progress:
             progress(start, F)
     return FitResult(out["j"], out["q"], out["t"], out["l"], flagged)
+
+
+def _trim_heap() -> None:
+    """Hand the C heap's free pages back to the system (glibc's malloc_trim; elsewhere nothing): each
+    window's clouds and tensors have their own sizes, and the freed blocks otherwise stay in the heap,
+    fragmented, so that the resident memory creeps up window after window (docs/benchmarks.md)."""
+    global _LIBC
+    if _LIBC is None:
+        try:
+            import ctypes
+            _LIBC = ctypes.CDLL("libc.so.6")
+            _LIBC.malloc_trim.argtypes = [ctypes.c_size_t]
+        except (OSError, AttributeError):
+            _LIBC = False
+    if _LIBC:
+        _LIBC.malloc_trim(0)
+
+
+_LIBC = None
 
 
 #: The refinement guard. rel = a frame's fit loss (the weighted mean distance to the network's joints,
