@@ -399,9 +399,9 @@ def degrade_masks(x: torch.Tensor, j: torch.Tensor, geom: CropGeometry, gen: tor
 #: taken, a leg lost)
 REF_JITTER_M = 0.03
 #: The shards' scenes have a floor, the handler's legs and nothing behind the dog (no reading above the
-#: floor's far edge); real rooms have walls and corners there, which a depth_only input sees: with this chance per sample, one or two planes (a wall,
-#: a corner) this far behind the dog's farthest reading (m), tilted by up to WALL_TILT m across the crop
-#: (less where that would bring the plane within WALL_CLEAR of the dog)
+#: floor's far edge); real rooms have walls and corners there, which a depth_only input sees. With this
+#: chance per sample, one or two planes (a wall, a corner) this far behind the dog's farthest reading (m),
+#: tilted by up to WALL_TILT m across the crop (less where that would bring them within WALL_CLEAR of it)
 WALL_P, WALL_BEHIND_M, WALL_TILT, WALL_CLEAR = 0.5, (0.1, 1.2), 0.6, 0.05
 
 
