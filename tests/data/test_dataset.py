@@ -294,3 +294,23 @@ def test_a_coat_changes_our_dogs_surface_not_their_joints(tmp_path):
         assert b["mask"][:].sum() > a["mask"][:].sum()                 # a bigger silhouette
     with pytest.raises(InputError, match="coat_m"):
         DatasetConfig(**(cfg.__dict__ | {"coat_m": (0.05, 0.01)})).validate()
+
+
+def test_each_unit_draws_its_sensor_and_noise(tmp_path):
+    import h5py
+    from rgbddog.data.dataset import config_hash
+    cfg = DatasetConfig(**(SMALL | {"actions": ("walk", "sit", "trot", "walk"), "mirror": False, "crop_size": 64,
+                                    "test_actions": ()})).validate()
+    mixed = DatasetConfig(**(cfg.__dict__ | {"sensors": ("kinect_v2", "azure_kinect", "realsense_d435"),
+                                             "noises": ("none", "kinect_v2")})).validate()
+    assert config_hash(cfg.__dict__) == config_hash(cfg.__dict__ | {"sensors": [], "noises": []})
+    generate_dataset(mixed, tmp_path, list(range(4)))
+    seen = set()
+    for p in sorted(tmp_path.glob("shard_*.h5")):
+        with h5py.File(p) as h:
+            seen.add((json.loads(h.attrs["intrinsics"])["width"], h.attrs["noise"]))
+    assert len({w for w, _ in seen}) >= 2 and {n for _, n in seen} <= {"none", "kinect_v2"}
+    with pytest.raises(InputError, match="unknown sensor 'kinect_v9'"):
+        DatasetConfig(**(cfg.__dict__ | {"sensors": ("kinect_v9",)})).validate()
+    with pytest.raises(InputError, match="got 'fog'"):
+        DatasetConfig(**(cfg.__dict__ | {"noises": ("fog",)})).validate()

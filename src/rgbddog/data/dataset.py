@@ -88,6 +88,10 @@ class DatasetConfig:
     # a coat on our own dogs (not the external meshes): each unit draws a fur length log-uniformly from
     # [min, max] m (body.coat); empty: none, and the config's hash unchanged
     coat_m: tuple[float, ...] = ()
+    # sensor variety: each unit draws its sensor (intrinsics) from `sensors` and its noise model from
+    # `noises` (seeded); empty: `sensor` and `noise` for every unit, and the config's hash unchanged
+    sensors: tuple[str, ...] = ()
+    noises: tuple[str, ...] = ()
     note: str = ""                           # free text for people; not part of the hash
 
     @staticmethod
@@ -104,7 +108,7 @@ class DatasetConfig:
         if unknown:
             raise InputError(f"dataset config: unknown key(s) {unknown}; valid: {sorted(known)}")
         for k in ("dogs", "actions", "captures", "test_dogs", "test_actions", "camera_distance", "camera_elevation",
-                  "external_meshes", "external_withers", "coat_m"):
+                  "external_meshes", "external_withers", "coat_m", "sensors", "noises"):
             if k in d:
                 d[k] = tuple(d[k])
         cfg = DatasetConfig(**d)
@@ -114,10 +118,12 @@ class DatasetConfig:
         for a in self.actions:
             if a not in ACTIONS:
                 raise InputError(f"dataset config: unknown action '{a}'; choose from {', '.join(ACTIONS)}")
-        if self.sensor not in SENSORS:
-            raise InputError(f"dataset config: unknown sensor '{self.sensor}'; choose from {', '.join(SENSORS)}")
-        if self.noise not in NOISE_MODELS:
-            raise InputError(f"dataset config: noise must be one of {', '.join(NOISE_MODELS)}")
+        for sensor in (self.sensor,) + self.sensors:
+            if sensor not in SENSORS:
+                raise InputError(f"dataset config: unknown sensor '{sensor}'; choose from {', '.join(SENSORS)}")
+        for noise in (self.noise,) + self.noises:
+            if noise not in NOISE_MODELS:
+                raise InputError(f"dataset config: noise must be one of {', '.join(NOISE_MODELS)} (got '{noise}')")
         if not 1 <= self.cameras <= 64 or self.frame_step < 1 or self.crop_size < 32:
             raise InputError("dataset config: need 1..64 cameras, frame_step >= 1, crop_size >= 32")
         for name in self.dogs:
@@ -220,7 +226,7 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
 _HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False,
-                  "coat_m": []}
+                  "coat_m": [], "sensors": [], "noises": []}
 _NOT_HASHED = ("note",)
 
 
@@ -403,7 +409,11 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
         frames = np.arange(0, motion.num_frames, cfg.frame_step)
     if cfg.handler:
         props = props + handler_legs(root_path, np.random.default_rng([cfg.seed, index, 3]))
-    cam: Intrinsics = SENSORS[cfg.sensor]
+    rng_sensor = np.random.default_rng([cfg.seed, index, 29])
+    cam: Intrinsics = SENSORS[cfg.sensors[rng_sensor.integers(len(cfg.sensors))] if cfg.sensors else cfg.sensor]
+    noise = cfg.noises[rng_sensor.integers(len(cfg.noises))] if cfg.noises else cfg.noise
+    if cfg.noises:
+        extra_attrs["noise"] = noise
     poses = rig(cfg, root_path.mean(0), 0.0, index)         # generated motions start facing +z
     rng = np.random.default_rng([cfg.seed, index, 11])      # one stream for the shard's noise, in render order
     S = cfg.crop_size
@@ -411,11 +421,11 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
     if cfg.keep_unmasked:
         buf["depth_full"] = []
     if clip_views is None:
-        views = render_views(dog, motion, frames, cam, poses, props, cfg.noise, noise_rng=lambda f, c: rng,
+        views = render_views(dog, motion, frames, cam, poses, props, noise, noise_rng=lambda f, c: rng,
                              only_in_view=True)
     else:
         verts, faces, joints = clip_views
-        views = render_posed(zip(frames, verts, joints), faces, cam, poses, props, cfg.noise,
+        views = render_posed(zip(frames, verts, joints), faces, cam, poses, props, noise,
                              noise_rng=lambda f, c: rng, only_in_view=True)
     for v in views:
         tf = crop_transform(v.mask, S)
