@@ -509,6 +509,7 @@ def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None
     common = dict(frames=frames, scores=np.stack(p1.score), network_joints3d=net_j, network_joints2d=net_uv,
                   mask_area=np.array(p1.area, dtype=int), skipped=skipped, cam=inputs.cam, config=cfg,
                   source=inputs, masks=tuple(p1.masks))
+    p1.joints = p1.uv = p1.score = p1.area = None      # the per-frame views (and their chunks) now stacked
     truncated = np.array(p1.truncated, dtype=bool)
     from ..refine.sequence import choose_dog, combine_with_network, refine
     clear = np.array([not c for c in p1.checks]) & ~truncated    # fully visible, with depth: the shape's evidence
