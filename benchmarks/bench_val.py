@@ -7,12 +7,11 @@ run (the one it started from, the shipped one) gets the figure the run's log rep
 """
 import argparse
 
-import numpy as np
 import torch
 
 from rgbddog.data.dataset import load_split
 from rgbddog.net.model import load_model
-from rgbddog.net.train import prepare, validate
+from rgbddog.net.train import prepare, validate, validation_indices
 
 
 def main():
@@ -28,8 +27,7 @@ def main():
     for path in args.models:
         model = load_model(path)
         arrays = load_split(args.data, "train", unmasked=model.cfg.input == "depth_only")
-        idx = np.flatnonzero(arrays["shard"] % args.val_every_kth_shard == 0)      # as net.train._load_data
-        idx = idx[np.random.default_rng(args.seed).permutation(len(idx))[:args.val_samples]]
+        idx = validation_indices(arrays["shard"], args.val_every_kth_shard, args.val_samples, args.seed)
         val = prepare({k: v[idx] for k, v in arrays.items()}, model.cfg)
         r = validate(model, val, "cpu")
         print(f"{path}: PA-MPJPE {r['PA-MPJPE']:.3f}  MPJPE {r['MPJPE']:.3f}  PA-PCK3D {r['PA-PCK3D']:.3f} "

@@ -544,8 +544,7 @@ def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
     if val_mask.all() or not val_mask.any():
         raise InputError(f"--val-every-kth-shard {cfg.val_every_kth_shard} leaves {int((~val_mask).sum())} training "
                          f"and {int(val_mask.sum())} validation samples in '{cfg.data}': choose k so both have some")
-    val_idx = np.flatnonzero(val_mask)
-    val_idx = val_idx[np.random.default_rng(cfg.seed).permutation(len(val_idx))[:cfg.val_samples]]
+    val_idx = validation_indices(arrays["shard"], cfg.val_every_kth_shard, cfg.val_samples, cfg.seed)
     val_set = prepare({k: v[val_idx] for k, v in arrays.items()}, mcfg)
     for k in list(arrays):           # one array copied at a time: the peak stays near the data's own size
         arrays[k] = arrays[k][~val_mask]
@@ -556,6 +555,14 @@ def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
         log(f"data: {N} training / {len(val_set.inputs)} validation samples ({time.time() - t_load:.0f} s to load)")
 
     return train_set, val_set, N
+
+
+def validation_indices(shard: np.ndarray, every_kth: int, samples: int, seed: int) -> np.ndarray:
+    """The samples a run validates on: (N,) shard numbers of the training split -> indices of at most
+    `samples` of those in every k-th shard, drawn with `seed` (so a model from outside the run,
+    benchmarks/bench_val.py, gets the run's own figure)."""
+    idx = np.flatnonzero(shard % every_kth == 0)
+    return idx[np.random.default_rng(seed).permutation(len(idx))[:samples]]
 
 
 def _same_config(made_with: dict, mcfg: HourglassConfig) -> bool:
