@@ -8,7 +8,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "rgbddog"
 # lowest first; modules of one layer may import each other (within a subpackage, say)
 LAYERS = (
     ("errors", "version"),
-    ("files", "shipped", "npz"),
+    ("files", "shipped", "npz", "framestore"),
     ("camera",),
     ("body",),
     ("io",),

@@ -51,3 +51,21 @@ def test_a_recording_without_masks_is_segmented_and_its_masks_written(recording,
         ours = read_mask_png(tmp_path / "out" / "mask" / name, (424, 512))
         true = read_mask_png(recording / "mask" / name, (424, 512))
         assert (ours & true).sum() / (ours | true).sum() > 0.8
+
+
+def test_results_on_disk_do_not_depend_on_the_block_size(recording, monkeypatch, tmp_path):
+    """The per-frame results live in a FrameStore and every whole-sequence step walks them in blocks
+    (framestore.BLOCK rows): blocks of 3 give the same arrays and byte-identical files."""
+    from rgbddog import framestore
+    opts = dict(refine="prior+mesh", flip=False, scales=(1.0,))
+    whole = rgbddog.predict(recording, **opts)
+    whole.save(tmp_path / "whole", overlays=False, meshes=False)
+    monkeypatch.setattr(framestore, "BLOCK", 3)
+    small = rgbddog.predict(recording, **opts)
+    small.save(tmp_path / "small", overlays=False, meshes=False)
+    assert isinstance(small.joints3d, np.memmap) and small.store.dir.exists()
+    for name in ("joints3d", "joints2d", "network_joints3d", "scores"):
+        assert np.array_equal(getattr(whole, name), getattr(small, name)), name
+    for name in ("joints3d.csv", "joints2d.csv", "joints3d_network.csv", "skeleton.bvh", "animation.glb"):
+        assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "small" / name).read_bytes(), name
+    assert all(np.array_equal(a.unpack(), b.unpack()) for a, b in zip(whole.masks, small.masks))

@@ -29,6 +29,7 @@ from ..body.motion import Motion
 from ..body.rotations import euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
 from ..errors import InputError
 from ..files import atomic_write_lines
+from ..framestore import release
 from ..body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TRANSLATING_JOINTS
 
 
@@ -276,6 +277,7 @@ def bvh_lines(motion: Motion, rotation_order: str = "ZXY"):
                     row.append(_fmt(motion.offsets[j] + motion.translations[f, j]))
                 row.append(_fmt(euler[b, j], 7))
             yield " ".join(row) + "\n"
+        release(motion.quats, motion.root_pos, motion.translations)    # stored (memory-mapped) motions
 
 
 def write_bvh(path: str | os.PathLike, motion: Motion, rotation_order: str = "ZXY") -> None:

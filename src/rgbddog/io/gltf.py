@@ -26,36 +26,63 @@ import numpy as np
 from ..body.kinematics import rest_joints
 from ..body.skeleton import JOINT_NAMES, PARENTS
 from ..files import atomic_write
+from ..framestore import block_rows, blocks, release
 
 _FLOAT, _USHORT, _UINT = 5126, 5123, 5125
 _TURN_XYZW = [1.0, 0.0, 0.0, 0.0]           # 180 degrees about x, glTF's (x, y, z, w) order
 
 
 class _Buffer:
-    """One binary buffer and its accessors, each view 4-byte aligned."""
+    """One binary buffer and its accessors, each view 4-byte aligned. A view's bytes are kept (`add`) or
+    made when the file is written (`add_later`: a long animation's channels, never all in memory)."""
 
     def __init__(self):
-        self.data = bytearray()
+        self.parts: list = []                     # bytes, or a function yielding the view's bytes
+        self.length = 0
         self.views: list[dict] = []
         self.accessors: list[dict] = []
 
-    def add(self, array: np.ndarray, kind: str, component: int, target: int | None = None,
-            min_max: bool = False) -> int:
-        dtype = {_FLOAT: "<f4", _USHORT: "<u2", _UINT: "<u4"}[component]
-        a = np.ascontiguousarray(array, dtype=dtype)
-        while len(self.data) % 4:
-            self.data.append(0)
-        view = {"buffer": 0, "byteOffset": len(self.data), "byteLength": a.nbytes}
+    def _view(self, nbytes: int, part, target: int | None) -> None:
+        pad = -self.length % 4
+        if pad:
+            self.parts.append(b"\0" * pad)
+            self.length += pad
+        view = {"buffer": 0, "byteOffset": self.length, "byteLength": nbytes}
         if target is not None:
             view["target"] = target
         self.views.append(view)
-        self.data += a.tobytes()
-        acc = {"bufferView": len(self.views) - 1, "componentType": component, "count": len(a), "type": kind}
-        if min_max:
+        self.parts.append(part)
+        self.length += nbytes
+
+    def _accessor(self, count: int, kind: str, component: int, a: np.ndarray | None = None) -> int:
+        acc = {"bufferView": len(self.views) - 1, "componentType": component, "count": count, "type": kind}
+        if a is not None:
             flat = a.reshape(len(a), -1)
             acc["min"], acc["max"] = flat.min(0).tolist(), flat.max(0).tolist()
         self.accessors.append(acc)
         return len(self.accessors) - 1
+
+    def add(self, array: np.ndarray, kind: str, component: int, target: int | None = None,
+            min_max: bool = False) -> int:
+        a = np.ascontiguousarray(array, dtype=_DTYPES[component])
+        self._view(a.nbytes, a.tobytes(), target)
+        return self._accessor(len(a), kind, component, a if min_max else None)
+
+    def add_later(self, count: int, kind: str, make) -> int:
+        """A float accessor of `count` elements of `kind` whose bytes `make()` yields when written."""
+        self._view(count * _WIDTH[kind] * 4, make, None)
+        return self._accessor(count, kind, _FLOAT)
+
+    def chunks(self):
+        """The buffer's bytes, view by view, padded to 4 bytes."""
+        for part in self.parts:
+            yield from ((part,) if isinstance(part, bytes) else part())
+        if self.length % 4:
+            yield b"\0" * (-self.length % 4)
+
+
+_DTYPES = {_FLOAT: "<f4", _USHORT: "<u2", _UINT: "<u4"}
+_WIDTH = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
 def _world_node(to_world: np.ndarray | None) -> dict:
@@ -68,10 +95,11 @@ def _world_node(to_world: np.ndarray | None) -> dict:
             "translation": [float(v) for v in np.asarray(to_world)[:3, 3]]}
 
 
-def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray, offsets: np.ndarray,
-              quats: np.ndarray, root_pos: np.ndarray, translations: np.ndarray | None, frame_time: float,
-              to_world: np.ndarray | None = None) -> bytes:
-    """The .glb file's bytes.
+def glb_chunks(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray, offsets: np.ndarray,
+               quats: np.ndarray, root_pos: np.ndarray, translations: np.ndarray | None, frame_time: float,
+               to_world: np.ndarray | None = None):
+    """The .glb file's bytes, in pieces: the animation's channels are made a block of frames at a time
+    as they are written, so a long sequence (quats etc. memory-mapped, `framestore`) is never in memory.
 
     vertices_rest (V, 3) the LBS rest mesh, faces (F, 3), weights (V, 43) rows summing to 1 (the 4
     largest are kept and renormalised), offsets (43, 3) the FK rest offsets, quats (T, 43, 4) local
@@ -104,34 +132,57 @@ def glb_bytes(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray,
         if kids:
             node["children"] = kids
         nodes.append(node)
-    # animation
+    # animation: per joint its rotations (x, y, z, w, unit) and local translations (offset + ours; the
+    # root's position for the root), each made block by block when written
     times = buf.add(np.arange(T) * frame_time, "SCALAR", _FLOAT, min_max=True)
-    local_t = np.broadcast_to(offsets, (T, J, 3)).copy()
-    if translations is not None:
-        local_t += translations
-    local_t[:, 0] = root_pos
-    q_xyzw = np.concatenate([quats[..., 1:], quats[..., :1]], -1)
-    q_xyzw /= np.linalg.norm(q_xyzw, axis=-1, keepdims=True)
+
+    def rotations(j):
+        for _, (q,) in block_rows(quats):
+            q_xyzw = np.concatenate([q[:, j, 1:], q[:, j, :1]], -1)
+            q_xyzw /= np.linalg.norm(q_xyzw, axis=-1, keepdims=True)
+            yield q_xyzw.astype("<f4").tobytes()
+
+    def local_translations(j):
+        arrays = (root_pos,) if j == 0 else (() if translations is None else (translations,))
+        for s in blocks(T):
+            if j == 0:
+                t = np.array(root_pos[s], dtype=np.float64)
+            else:
+                t = np.broadcast_to(offsets[j], (s.stop - s.start, 3)).copy()
+                if translations is not None:
+                    t += translations[s, j]
+            release(*arrays)
+            yield t.astype("<f4").tobytes()
+
     samplers, channels = [], []
     for j in range(J):
-        for path, values, kind in (("rotation", q_xyzw[:, j], "VEC4"), ("translation", local_t[:, j], "VEC3")):
-            samplers.append({"input": times, "output": buf.add(values, kind, _FLOAT), "interpolation": "LINEAR"})
+        for path, make, kind in (("rotation", lambda j=j: rotations(j), "VEC4"),
+                                 ("translation", lambda j=j: local_translations(j), "VEC3")):
+            samplers.append({"input": times, "output": buf.add_later(T, kind, make), "interpolation": "LINEAR"})
             channels.append({"sampler": len(samplers) - 1, "target": {"node": joint_node(j), "path": path}})
     doc = {"asset": {"version": "2.0", "generator": "rgbddog"}, "scene": 0, "scenes": [{"nodes": [0, 1]}],
            "nodes": nodes, "meshes": [mesh],
            "skins": [{"joints": [joint_node(j) for j in range(J)], "inverseBindMatrices": ibm_acc,
                       "skeleton": joint_node(0)}],
            "animations": [{"name": "fit", "samplers": samplers, "channels": channels}],
-           "accessors": buf.accessors, "bufferViews": buf.views, "buffers": [{"byteLength": len(buf.data)}]}
+           "accessors": buf.accessors, "bufferViews": buf.views, "buffers": [{"byteLength": buf.length}]}
     js = json.dumps(doc, separators=(",", ":")).encode()
     js += b" " * (-len(js) % 4)
-    bin_ = bytes(buf.data) + b"\0" * (-len(buf.data) % 4)
-    total = 12 + 8 + len(js) + 8 + len(bin_)
-    return (struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
-            + struct.pack("<I4s", len(bin_), b"BIN\0") + bin_)
+    bin_length = buf.length + (-buf.length % 4)
+    total = 12 + 8 + len(js) + 8 + bin_length
+    yield struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
+    yield struct.pack("<I4s", bin_length, b"BIN\0")
+    yield from buf.chunks()
+
+
+def glb_bytes(*args, **kwargs) -> bytes:
+    """`glb_chunks` joined: the whole file in memory (short sequences, tests)."""
+    return b"".join(glb_chunks(*args, **kwargs))
 
 
 def write_glb(path: str | Path, *args, **kwargs) -> Path:
-    """`glb_bytes(*args)` written atomically to `path`."""
-    data = glb_bytes(*args, **kwargs)
-    return atomic_write(path, lambda f: f.write(data))
+    """`glb_chunks(*args)` written atomically to `path`, piece by piece."""
+    def write(f):
+        for piece in glb_chunks(*args, **kwargs):
+            f.write(piece)
+    return atomic_write(path, write)

@@ -13,6 +13,7 @@ import numpy as np
 from ..body.skeleton import JOINT_NAMES, NUM_JOINTS
 from ..errors import InputError
 from ..files import atomic_write_lines
+from ..framestore import block_rows
 
 
 GT_PREFIX, GT_FIELDS = ["frame", "in_view"], ("x", "y", "z", "u", "v")
@@ -23,24 +24,27 @@ def header(prefix: list[str], fields: tuple[str, ...]) -> list[str]:
 
 
 def write_joints3d(path: Path, frames, joints_cam, score, extra: dict[str, np.ndarray] | None = None) -> None:
-    """extra: per-frame columns appended after the joints (e.g. fit_loss, flagged). Written row by row."""
+    """extra: per-frame columns appended after the joints (e.g. fit_loss, flagged). Written row by row
+    (read a block at a time: stored, memory-mapped arrays stay unresident)."""
     extra = extra or {}
 
     def lines():
         yield ",".join(header(["frame"], ("x", "y", "z", "score")) + list(extra)) + "\n"
-        for k, (f, j, s) in enumerate(zip(frames, joints_cam, score)):
-            vals = np.concatenate([j, s[:, None]], 1).reshape(-1)
-            yield (f"{int(f)}," + ",".join(f"{v:.6f}" for v in vals)
-                   + "".join(f",{c[k]:.6g}" for c in extra.values()) + "\n")
+        for _, (frame, joints, scores, *cols) in block_rows(frames, joints_cam, score, *extra.values()):
+            for k, (f, j, s) in enumerate(zip(frame, joints, scores)):
+                vals = np.concatenate([j, s[:, None]], 1).reshape(-1)
+                yield (f"{int(f)}," + ",".join(f"{v:.6f}" for v in vals)
+                       + "".join(f",{c[k]:.6g}" for c in cols) + "\n")
     atomic_write_lines(path, lines())
 
 
 def write_joints2d(path: Path, frames, uv, score, mask_area) -> None:
     def lines():
         yield ",".join(header(["frame", "mask_area"], ("u", "v", "score"))) + "\n"
-        for f, p, s, a in zip(frames, uv, score, mask_area):
-            vals = np.concatenate([p, s[:, None]], 1).reshape(-1)
-            yield f"{int(f)},{int(a)}," + ",".join(f"{v:.3f}" for v in vals) + "\n"
+        for _, block in block_rows(frames, uv, score, mask_area):
+            for f, p, s, a in zip(*block):
+                vals = np.concatenate([p, s[:, None]], 1).reshape(-1)
+                yield f"{int(f)},{int(a)}," + ",".join(f"{v:.3f}" for v in vals) + "\n"
     atomic_write_lines(path, lines())
 
 

@@ -23,6 +23,7 @@ from ..body.dog import Dog
 from ..camera import Intrinsics, load_camera, project
 from ..errors import InputError
 from ..files import atomic_write, atomic_write_text, output_folder
+from ..framestore import FrameStore, block_rows, blocks, release
 from ..io.joints_csv import write_joints2d, write_joints3d
 from ..io.recording import depth_metres, mask_png, open_recording
 from ..refine.config import FIT_MODES
@@ -45,7 +46,9 @@ class Prediction:
     network_joints3d / network_joints2d the network alone; mask_area (F,) dog pixels; skipped
     ((frame, reason), ...) frames not used at all. With a refinement: dog (the fitted shape, a
     body.Dog), shape_coefficients (PCA, None for a given dog) and fit (per-frame pose: local rotations
-    quats (F, 43, 4) with the root's body -> camera, translations (F, 43, 3), loss (F,)). config.fps is
+    quats (F, 43, 4) with the root's body -> camera, translations (F, 43, 3), loss (F,)). The (F, ...)
+    arrays are memory-mapped files of `store` (a `framestore.FrameStore`, removed with the Prediction),
+    so a long recording's results are on disk, not in memory; np.array(x) copies one in. config.fps is
     the resolved frame rate (never None): what skeleton.bvh, animation.glb and the video use.
     world: the frame skeleton.bvh and animation.glb are written in ("floor", "camera", or "camera (no
     floor found ...)" when config.frame is floor but the depth shows none); cam_to_world: (4, 4) the
@@ -73,6 +76,7 @@ class Prediction:
     fit: FitResult | None = None
     source: "Inputs | None" = field(default=None, repr=False, compare=False)   # read again for overlays
     masks: tuple = field(default=(), repr=False, compare=False)                # (F,) PackedMask, the dog's
+    store: FrameStore | None = field(default=None, repr=False, compare=False)  # where the arrays live on disk
     world: str = "camera"
     cam_to_world: np.ndarray | None = field(default=None, compare=False)
     floor: tuple | None = field(default=None, compare=False)
@@ -148,8 +152,8 @@ def _save_refinement(pred: Prediction, out: Path, meshes: bool) -> list[str]:
     from ..refine.sequence import write_animation_glb, write_meshes, write_skeleton_bvh
     frame_time = 1.0 / pred.config.fps
     write_joints3d(out / "joints3d_network.csv", pred.frames, pred.network_joints3d, pred.scores)
-    write_skeleton_bvh(out / "skeleton.bvh", pred.dog, pred.fit, frame_time, pred.cam_to_world)
-    write_animation_glb(out / "animation.glb", pred.dog, pred.fit, frame_time, pred.cam_to_world)
+    write_skeleton_bvh(out / "skeleton.bvh", pred.dog, pred.fit, frame_time, pred.cam_to_world, pred.store)
+    write_animation_glb(out / "animation.glb", pred.dog, pred.fit, frame_time, pred.cam_to_world, pred.store)
     _save_frame(pred, out)
     n_mesh = write_meshes(out / "meshes", pred.dog, pred.fit, pred.frames) if meshes else 0
     coeffs = pred.shape_coefficients
@@ -354,6 +358,43 @@ class PackedMask:
         return m
 
 
+class StoredMasks:
+    """The used frames' dog masks as a sequence of `PackedMask` (len, [k], iteration), their boxes and
+    bits on disk in a `FrameStore`: filled chunk by chunk (`add`), then `finish`ed."""
+
+    def __init__(self, store: FrameStore, shape: tuple):
+        self.store, self.shape = store, tuple(shape)
+        self.boxes = self.ends = self.bits = None
+        self._end = 0
+
+    def add(self, packed: list) -> None:
+        if not packed:
+            return
+        self.store.append("mask_box", np.array([p.box for p in packed], dtype=np.int64).reshape(-1, 4))
+        ends = self._end + np.cumsum([len(p.bits) for p in packed])
+        self.store.append("mask_end", ends.astype(np.int64))
+        self.store.append("mask_bits", np.concatenate([p.bits for p in packed]).astype(np.uint8))
+        self._end = int(ends[-1])
+
+    def finish(self) -> "StoredMasks":
+        self.boxes = np.array(self.store.finish("mask_box", (4,), np.int64))     # 32 B a frame: in memory
+        self.ends = np.array(self.store.finish("mask_end", (), np.int64))
+        self.bits = self.store.finish("mask_bits", (), np.uint8)
+        return self
+
+    def __len__(self) -> int:
+        return 0 if self.ends is None else len(self.ends)
+
+    def __getitem__(self, k: int) -> PackedMask:
+        start = int(self.ends[k - 1]) if k > 0 else 0
+        bits = np.array(self.bits[start:int(self.ends[k])])
+        release(self.bits)
+        return PackedMask(self.shape, tuple(int(v) for v in self.boxes[k]), bits)
+
+    def __iter__(self):
+        return (self[k] for k in range(len(self)))
+
+
 # ---------------------------------------------------------------- the pipeline
 
 def find_dogs(cam: Intrinsics, frames, depth, given, segmenter=None, progress=None):
@@ -401,25 +442,24 @@ def _segmenter(cfg: PredictConfig, inputs: Inputs):
 
 @dataclass
 class _Pass1:
-    """What the first pass keeps of each used frame (a few KB): the network's joints, the packed mask,
-    the depth checks; and the floor sample and the skipped frames."""
+    """What the first pass keeps of each used frame: in memory its frame number, depth checks and
+    truncation (a few bytes); on disk (`FrameStore`: network_joints3d, network_joints2d, scores,
+    mask_area and the packed masks) the rest; and the floor sample and the skipped frames."""
+    store: FrameStore
+    masks: StoredMasks
     frames: list = field(default_factory=list)
-    joints: list = field(default_factory=list)
-    uv: list = field(default_factory=list)
-    score: list = field(default_factory=list)
-    area: list = field(default_factory=list)
-    masks: list = field(default_factory=list)
     checks: list = field(default_factory=list)
     truncated: list = field(default_factory=list)
     skipped: list = field(default_factory=list)
 
 
-def _network_pass(net, cfg: PredictConfig, inputs: Inputs, stage) -> tuple:
-    """Read, find the dog and run the network chunk by chunk; keep only per-frame results."""
+def _network_pass(net, cfg: PredictConfig, inputs: Inputs, stage, store: FrameStore) -> tuple:
+    """Read, find the dog and run the network chunk by chunk; keep only per-frame results (on disk)."""
     from ..net.infer import predict_frames
     from .checks import depth_reasons, touches_edge
     from ..segment import SpreadSample
-    keep_all, floor = _Pass1(), SpreadSample(10, inputs.length)
+    keep_all = _Pass1(store, StoredMasks(store, (inputs.cam.height, inputs.cam.width)))
+    floor = SpreadSample(10, inputs.length)
     done, progress = 0, stage("network")
     segmenter = _segmenter(cfg, inputs)
     first = next(inputs.chunks(CHUNK), None)                 # a frame without a mask: the segmenter reads
@@ -434,20 +474,23 @@ def _network_pass(net, cfg: PredictConfig, inputs: Inputs, stage) -> tuple:
         out = predict_frames(net, inputs.cam, frames[keep], lambda i: depth_metres(depth[keep[i]]), dog_masks,
                              cfg.decoder, cfg.batch, cfg.device, cfg.flip, cfg.scales, cfg.side_check)
         keep_all.skipped += no_dog + list(out.skipped)
+        packed = []
         for i, k in enumerate(out.index):
             m = dog_masks[k]
             keep_all.checks.append(depth_reasons(depth_metres(depth[keep[k]]), m))
             keep_all.truncated.append(touches_edge(m))
-            keep_all.masks.append(PackedMask.pack(m))
-        keep_all.frames += list(out.frames)
-        keep_all.joints += list(out.joints_cam)
-        keep_all.uv += list(out.uv)
-        keep_all.score += list(out.score)
-        keep_all.area += list(out.mask_area)
+            packed.append(PackedMask.pack(m))
+        keep_all.masks.add(packed)
+        keep_all.frames += [int(f) for f in out.frames]
+        for name, values in (("network_joints3d", out.joints_cam), ("network_joints2d", out.uv),
+                             ("scores", out.score), ("mask_area", out.mask_area)):
+            if len(values):
+                store.append(name, values)
         done += len(frames)
         if progress:
             progress(done, max(done, inputs.length or 0))
     keep_all.skipped += list(inputs.skipped)
+    keep_all.masks.finish()
     return keep_all, floor
 
 
@@ -483,7 +526,8 @@ def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None
     best) with the options given over them; fps None (the default) is the recording's frame rate, else 30.
 
     A recording streams: it is read chunk by chunk (once for the network, again for the mesh term), and
-    only a few KB per frame are kept, so memory does not grow with its length beyond that."""
+    per-frame results go to a `framestore.FrameStore` on disk (about 10 KB a frame, in the system's
+    temporary folder) and are walked block by block, so memory does not grow with its length."""
     from ..net.infer import resolve_device
     from ..net.model import load_model
     cfg = PredictConfig.for_profile(**options)
@@ -500,33 +544,35 @@ def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None
             read_dog_spec(cfg.shape)
     stage = (lambda name: (lambda done, total: progress(name, done, total))) if progress else (lambda name: None)
 
-    p1, floor = _network_pass(net, cfg, inputs, stage)
+    store = FrameStore()                     # per-frame results on disk: memory flat in the sequence's length
+    p1, floor = _network_pass(net, cfg, inputs, stage, store)
     skipped = tuple(sorted(p1.skipped))
     if not p1.frames:
         reasons = "; ".join(f"frame {fr}: {r}" for fr, r in skipped[:3])
         raise InputError(f"no usable frame among {len(skipped)} ({reasons})")
-    frames, net_j, net_uv = np.array(p1.frames, dtype=int), np.stack(p1.joints), np.stack(p1.uv)
-    common = dict(frames=frames, scores=np.stack(p1.score), network_joints3d=net_j, network_joints2d=net_uv,
-                  mask_area=np.array(p1.area, dtype=int), skipped=skipped, cam=inputs.cam, config=cfg,
-                  source=inputs, masks=tuple(p1.masks))
-    p1.joints = p1.uv = p1.score = p1.area = None      # the per-frame views (and their chunks) now stacked
+    frames = np.array(p1.frames, dtype=int)
+    net_j, net_uv = store.finish("network_joints3d"), store.finish("network_joints2d")
+    common = dict(frames=frames, scores=store.finish("scores"), network_joints3d=net_j, network_joints2d=net_uv,
+                  mask_area=np.array(store.finish("mask_area")), skipped=skipped, cam=inputs.cam, config=cfg,
+                  source=inputs, masks=p1.masks, store=store)
     truncated = np.array(p1.truncated, dtype=bool)
     from ..refine.sequence import choose_dog, combine_with_network, refine
     clear = np.array([not c for c in p1.checks]) & ~truncated    # fully visible, with depth: the shape's evidence
     if cfg.refine not in FIT_MODES:       # none, or fast: joints without a fitted pose (no BVH, glTF, meshes)
         ok = ~bad_frames(net_j)
         joints, uv, fast = net_j, net_uv, {}
-        if cfg.refine == "fast" and ok.any():
+        if cfg.refine == "fast" and ok.any():      # in memory: the smoothing takes the whole sequence
             from ..refine.fast import FastConfig, fast_refine, pose_basis
             dog, coeffs, note = choose_dog(cfg.shape, net_j, shape_model or shape_model_path(), clear)
             consecutive = bool(np.all(np.diff(frames) == 1))    # the smoothing takes its frames as consecutive
-            joints = fast_refine(net_j, common["scores"], fps=cfg.fps if cfg.temporal > 0 and consecutive else None,
+            joints = fast_refine(np.array(net_j), np.array(common["scores"]),
+                                 fps=cfg.fps if cfg.temporal > 0 and consecutive else None,
                                  dog=dog, basis=pose_basis(dog, prior.rows, FastConfig().pose_components))
             uv = project(joints, inputs.cam)
             fast = dict(dog=dog, shape_coefficients=coeffs, notes=(note,) if note else ())
         bones = sequence_bone_lengths(joints, ok) if ok.any() else None
-        checks = joint_checks(inputs.cam, p1.checks, truncated, joints, uv, bones)
-        common |= _world(cfg, inputs.cam, floor, joints[:, 0])
+        checks = _checks(inputs.cam, p1, truncated, joints, uv, bones)
+        common |= _world(cfg, inputs.cam, floor, _roots(joints))
         return Prediction(joints3d=joints, joints2d=uv, flagged=np.array([bool(r) for r in checks]),
                           flag_reasons=tuple("; ".join(r) for r in checks), **fast, **common)
 
@@ -536,17 +582,37 @@ def predict(depth, intrinsics=None, masks=None, *, depth_scale=None, camera=None
     if cfg.refine == "prior+mesh":
         clouds = iter(_clouds(inputs, {int(fr): i for i, fr in enumerate(frames)}, p1.masks, K))
     fit = refine(net_j, net_uv, K, dog, prior, cfg.refine, clouds, cfg.fit_config(),
-                 progress=stage(f"fitting ({cfg.refine})"))
+                 progress=stage(f"fitting ({cfg.refine})"), store=store)
     unfit = fit.flagged                                  # NaN / collapsed network joints: not fitted
-    joints, far, fit = combine_with_network(fit, net_j, dog)   # the guard and the blend
-    uv = np.where(fit.flagged[:, None, None], net_uv, project(joints, inputs.cam))
-    checks = joint_checks(inputs.cam, p1.checks, truncated, joints, uv, dog.bone_lengths)
+    joints, far, fit = combine_with_network(fit, net_j, dog, store=store)   # the guard and the blend
+    uv = store.empty("joints2d", net_uv.shape)
+    for s, (f, nu, j) in block_rows(fit.flagged, net_uv, joints):
+        uv[s] = np.where(f[:, None, None], nu, project(j, inputs.cam))
+        release(uv)
+    checks = _checks(inputs.cam, p1, truncated, joints, uv, dog.bone_lengths)
     for k in np.flatnonzero(unfit):
         checks[k].insert(0, "prediction unusable (NaN or collapsed joints), not refined")
     for k in np.flatnonzero(far):
         checks[k].insert(0, f"refinement far from the network (fit loss {1000 * fit.loss[k]:.0f} mm, sequence "
                             f"median {1000 * np.nanmedian(fit.loss):.0f} mm): the network's joints kept")
-    common |= _world(cfg, inputs.cam, floor, np.where(fit.flagged[:, None], np.nan, fit.joints_cam[:, 0]))
+    common |= _world(cfg, inputs.cam, floor, np.where(fit.flagged[:, None], np.nan, _roots(fit.joints_cam)))
     return Prediction(joints3d=joints, joints2d=uv, flagged=np.array([bool(r) for r in checks]),
                       flag_reasons=tuple("; ".join(r) for r in checks), dog=dog, shape_coefficients=coeffs,
                       fit=fit, notes=(note,) if note else (), **common)
+
+
+def _roots(joints_cam: np.ndarray) -> np.ndarray:
+    """(F, 43, 3) joints -> (F, 3) the root's, read block by block (a stored array stays unresident)."""
+    out = np.empty((len(joints_cam), 3))
+    for s, (j,) in block_rows(joints_cam):
+        out[s] = j[:, 0]
+    return out
+
+
+def _checks(cam: Intrinsics, p1: _Pass1, truncated: np.ndarray, joints: np.ndarray, uv: np.ndarray,
+            bones) -> list[list[str]]:
+    """`pipeline.checks.joint_checks` over the sequence, block by block."""
+    out = []
+    for s, (j, u) in block_rows(joints, uv):
+        out += joint_checks(cam, p1.checks[s], truncated[s], j, u, bones)
+    return out

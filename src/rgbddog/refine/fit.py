@@ -35,6 +35,7 @@ from ..body.dog import Dog
 from ..body.kinematics import forward_kinematics_matrices_torch, linear_blend_skinning_torch
 from ..body.rotations import best_rotation, quat_to_matrix_torch, rotvec_to_matrix_torch
 from ..body.skeleton import W1, bone_lengths
+from ..framestore import block_rows
 from ..prior.features import PRIOR_JOINTS, PRIOR_TRANSLATIONS
 from ..prior.pose_prior import PosePrior, PriorDecoder
 from .config import FitConfig
@@ -82,10 +83,14 @@ def joint_weights(joints_cam: np.ndarray, dog_bone_lengths: np.ndarray | None) -
 
 
 def bad_frames(joints_cam: np.ndarray) -> np.ndarray:
-    """(F,) True where the prediction has a NaN/inf or has collapsed (joints within 2 cm of their mean)."""
-    finite = np.isfinite(joints_cam).all((1, 2))
-    spread = np.linalg.norm(np.nan_to_num(joints_cam) - np.nan_to_num(joints_cam).mean(1, keepdims=True), axis=-1).max(1)
-    return ~finite | (spread < 0.02)
+    """(F,) True where the prediction has a NaN/inf or has collapsed (joints within 2 cm of their mean).
+    Block by block, so that a stored (memory-mapped) sequence stays unresident."""
+    out = np.zeros(len(joints_cam), bool)
+    for s, (j,) in block_rows(joints_cam):
+        finite = np.isfinite(j).all((1, 2))
+        j = np.nan_to_num(j)
+        out[s] = ~finite | (np.linalg.norm(j - j.mean(1, keepdims=True), axis=-1).max(1) < 0.02)
+    return out
 
 
 class PriorFitter:

@@ -24,6 +24,7 @@ from ..errors import InputError
 from ..body.motion import Motion
 from ..io.bvh import write_bvh
 from ..files import atomic_write_text
+from ..framestore import BLOCK, FrameStore, block_rows, release
 from .config import FIT_MODES, FitConfig
 from .fit import FitResult, PriorFitter, bad_frames
 from .shape import estimate_dog
@@ -77,11 +78,12 @@ WINDOW, OVERLAP = 128, 8
 
 
 def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: FitConfig = FitConfig(),
-           progress=None) -> FitResult:
+           progress=None, store: FrameStore | None = None) -> FitResult:
     """Predicted joints (F, 43, 3), pixels (F, 43, 2), cam (fx, fy, cx, cy) -> the prior fit (mode
     'prior') or the prior fit with mesh alignment (mode 'prior+mesh'; clouds: an iterator of (position,
     mesh_align.DepthCloud) in position order, read as the windows need them). Windows of WINDOW frames
-    share OVERLAP frames, whose second fit is dropped: one `PriorFitter.fit` for F <= WINDOW."""
+    share OVERLAP frames, whose second fit is dropped: one `PriorFitter.fit` for F <= WINDOW. store: a
+    `framestore.FrameStore` to hold the result's arrays on disk (a long sequence), else in memory."""
     if mode not in FIT_MODES:
         raise InputError(f"unknown refinement '{mode}' for a fit; choose from {', '.join(FIT_MODES)}")
     if mode == "prior+mesh" and clouds is None:
@@ -89,7 +91,9 @@ def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: Fi
     fitter = PriorFitter(prior, dog, cfg)
     clouds = iter(clouds) if mode == "prior+mesh" else None
     F = len(joints_cam)
-    out = {k: np.full((F,) + s, np.nan) for k, s in (("j", (43, 3)), ("q", (43, 4)), ("t", (43, 3)), ("l", ()))}
+    shapes = (("j", (43, 3)), ("q", (43, 4)), ("t", (43, 3)), ("l", ()))
+    out = {k: np.full((F,) + s, np.nan) if store is None else store.empty(f"fit_{k}", (F,) + s, fill=np.nan)
+           for k, s in shapes}
     flagged = np.zeros(F, bool)
     held, start = {}, 0                                            # held: position -> cloud of the window
     while start < F:
@@ -101,10 +105,11 @@ def refine(joints_cam, uv, cam, dog: Dog, prior, mode: str, clouds=None, cfg: Fi
                 i, c = next(clouds)
                 held[i] = c
             window = [held[i] for i in range(lo, hi)]
-        res = fitter.fit(joints_cam[lo:hi], uv[lo:hi], cam, clouds=window)
+        res = fitter.fit(np.array(joints_cam[lo:hi]), np.array(uv[lo:hi]), cam, clouds=window)
         new = slice(start - lo, hi - lo)
         for key, arr in (("j", res.joints_cam), ("q", res.quats), ("t", res.translations), ("l", res.loss)):
             out[key][start:hi] = arr[new]
+        release(joints_cam, uv, *out.values())
         flagged[start:hi] = res.flagged[new]
         held = {i: c for i, c in held.items() if i >= hi - OVERLAP}
         start = hi
@@ -165,50 +170,61 @@ def blend_with_network(fit_joints: np.ndarray, net_joints: np.ndarray, dog: Dog,
     return fit_joints + w * (np.nan_to_num(net_joints) - fit_joints)
 
 
-def combine_with_network(fit: FitResult, net_joints: np.ndarray, dog: Dog) -> tuple[np.ndarray, np.ndarray, FitResult]:
+def combine_with_network(fit: FitResult, net_joints: np.ndarray, dog: Dog,
+                         store: FrameStore | None = None) -> tuple[np.ndarray, np.ndarray, FitResult]:
     """What predict outputs from a fit and the network's joints (F, 43, 3) camera m -> (joints (F, 43, 3):
     the blend where fitted, the network's where the fit failed or the guard fired; far (F,) bool: the
-    guard's frames; the fit with those frames flagged too, so the BVH, glTF and meshes skip them)."""
+    guard's frames; the fit with those frames flagged too, so the BVH, glTF and meshes skip them).
+    store: where the joints go (block by block, on disk), else memory."""
     far = far_from_network(fit.loss, dog) & ~fit.flagged
     fit = replace(fit, flagged=fit.flagged | far)
-    joints = np.where(fit.flagged[:, None, None], net_joints, blend_with_network(fit.joints_cam, net_joints, dog))
+    shape = np.shape(net_joints)
+    joints = np.empty(shape) if store is None else store.empty("joints3d", shape)
+    for s, (flagged, fit_j, net_j) in block_rows(fit.flagged, fit.joints_cam, net_joints):
+        joints[s] = np.where(flagged[:, None, None], net_j, blend_with_network(fit_j, net_j, dog))
+        release(joints)
     return joints, far, fit
 
 
-def _filled(a: np.ndarray, ok: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Frames not ok take the last ok frame's values (the fallback before the first)."""
-    out = np.empty_like(a)
-    last = fallback
-    for f in range(len(a)):
-        last = a[f] if ok[f] else last
-        out[f] = last
-    return out
-
-
-def _filled_motion(dog: Dog, fit: FitResult):
+def _filled_motion(dog: Dog, fit: FitResult, to_world: np.ndarray | None = None,
+                   store: FrameStore | None = None):
     """(quats (F, 43, 4), root positions (F, 3), translations (F, 43, 3)) in the camera frame, flagged
-    frames repeating the previous pose (the neutral stance before the first good frame)."""
-    ok = ~fit.flagged
-    return (_filled(fit.quats, ok, dog.neutral_quats), _filled(fit.joints_cam[:, 0], ok, np.zeros(3)),
-            _filled(fit.translations, ok, np.zeros((43, 3))))
+    frames repeating the previous pose (the neutral stance before the first good frame); with to_world
+    ((4, 4) rigid) the root's rotation and position mapped into that frame. Block by block, into
+    `store` (on disk) when given."""
+    F = len(fit.flagged)
+    make = (lambda name, shape: np.empty(shape)) if store is None else store.empty
+    q, t, root = make("filled_quats", (F, 43, 4)), make("filled_translations", (F, 43, 3)), np.empty((F, 3))
+    last = (dog.neutral_quats, np.zeros(3), np.zeros((43, 3)))
+    for s, (ok, fq, fj, ft) in block_rows(~fit.flagged, fit.quats, fit.joints_cam, fit.translations):
+        bq, broot, bt = np.empty_like(fq), np.empty((len(ok), 3)), np.empty_like(ft)
+        for f in range(len(ok)):
+            last = (fq[f], fj[f, 0], ft[f]) if ok[f] else last
+            bq[f], broot[f], bt[f] = last
+        if to_world is not None:
+            T = np.asarray(to_world)
+            bq[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(T[:3, :3]), bq[:, 0].shape), bq[:, 0])
+            broot = broot @ T[:3, :3].T + T[:3, 3]
+        q[s], root[s], t[s] = bq, broot, bt
+        release(q, t)
+    return q, root, t
 
 
 def write_skeleton_bvh(path: Path, dog: Dog, fit: FitResult, frame_time: float,
-                       cam_to_world: np.ndarray | None = None) -> None:
+                       cam_to_world: np.ndarray | None = None, store: FrameStore | None = None) -> None:
     """The fitted skeleton as BVH: y-up (the 180-degree turn, see the module doc), or in the world frame
-    of cam_to_world ((4, 4) rigid, metres) when given; flagged frames repeat the previous pose."""
-    q, root, t = _filled_motion(dog, fit)
-    T = world_transform(cam_to_world)
-    q[:, 0] = quat_multiply(np.broadcast_to(matrix_to_quat(T[:3, :3]), q[:, 0].shape), q[:, 0])
-    write_bvh(path, Motion(dog.offsets, q, root @ T[:3, :3].T + T[:3, 3], t, frame_time))
+    of cam_to_world ((4, 4) rigid, metres) when given; flagged frames repeat the previous pose. store:
+    where the motion is made (a long sequence, on disk), else memory."""
+    q, root, t = _filled_motion(dog, fit, world_transform(cam_to_world), store)
+    write_bvh(path, Motion(dog.offsets, q, root, t, frame_time))
 
 
 def write_animation_glb(path: Path, dog: Dog, fit: FitResult, frame_time: float,
-                        cam_to_world: np.ndarray | None = None) -> None:
+                        cam_to_world: np.ndarray | None = None, store: FrameStore | None = None) -> None:
     """The fitted dog, skinned mesh and skeleton animated over the sequence, as binary glTF (io.gltf):
     under the 180-degree turn, or under cam_to_world ((4, 4) rigid, metres) when given."""
     from ..io.gltf import write_glb
-    q, root, t = _filled_motion(dog, fit)
+    q, root, t = _filled_motion(dog, fit, store=store)
     write_glb(path, dog.vertices_common, dog.faces, dog.weights, dog.offsets, q, root, t, frame_time,
               to_world=cam_to_world)
 
@@ -218,7 +234,10 @@ def write_meshes(out_dir: Path, dog: Dog, fit: FitResult, frames: np.ndarray) ->
     from ..io.export import obj_text
     n = 0
     for k in np.flatnonzero(~fit.flagged):
-        verts = dog.pose(fit.quats[k:k + 1], fit.joints_cam[k:k + 1, 0], fit.translations[k:k + 1])[0]
+        verts = dog.pose(np.array(fit.quats[k:k + 1]), np.array(fit.joints_cam[k:k + 1, 0]),
+                         np.array(fit.translations[k:k + 1]))[0]
         atomic_write_text(out_dir / f"{int(frames[k]):06d}.obj", obj_text(verts, dog.faces))
         n += 1
+        if n % BLOCK == 0:
+            release(fit.quats, fit.joints_cam, fit.translations)
     return n

@@ -18,6 +18,7 @@ from ..body.dog import Dog
 from ..body.shape_model import ShapeModel
 from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, TRANSLATING_JOINTS, bone_lengths
 from ..errors import InputError
+from ..framestore import block_rows
 
 #: shape coefficients fitted to the predicted bones (docs/prior.md)
 SHAPE_COEFFS = 8
@@ -33,12 +34,12 @@ PART_BONES = {
 
 def sequence_bone_lengths(joints: np.ndarray, usable: np.ndarray | None = None) -> np.ndarray:
     """(F, 43, 3) joints, (F,) usable frames -> (42,) median bone lengths (NaN for bones never measured)."""
-    joints = np.asarray(joints, dtype=np.float64)
-    if usable is not None:
-        joints = joints[usable]
-    if len(joints) == 0:
+    usable = np.ones(len(joints), bool) if usable is None else np.asarray(usable, bool)
+    if not usable.any():
         raise InputError("no usable frame to measure the dog's bones from")
-    return np.nanmedian(bone_lengths(joints), axis=0)
+    # block by block: a stored (memory-mapped) sequence stays unresident; (F, 42) lengths are kept
+    lengths = [bone_lengths(np.asarray(j, dtype=np.float64)[usable[s]]) for s, (j,) in block_rows(joints)]
+    return np.nanmedian(np.concatenate(lengths), axis=0)
 
 
 def estimate_dog(model: ShapeModel, joints: np.ndarray, usable: np.ndarray | None = None, k: int = SHAPE_COEFFS,
