@@ -148,3 +148,27 @@ def test_save_overlays_writes_panels_and_the_sheet_beside_them(tmp_path):
     _save_overlays(pred, tmp_path / "video_only", overlays=False, video="v.gif")
     assert not (tmp_path / "video_only" / "contact_sheet.png").exists()
     assert not (tmp_path / "video_only" / "overlays").exists()
+
+
+def test_a_long_gif_takes_every_kth_frame_at_the_real_speed(tmp_path, monkeypatch):
+    """Pillow keeps every GIF frame until it writes: beyond GIF_MAX_FRAMES a GIF is a preview (every k-th
+    frame, each shown k times as long), while overlays/ still has every frame."""
+    from types import SimpleNamespace
+
+    from PIL import Image
+
+    from rgbddog.camera import Intrinsics
+    from rgbddog.pipeline import run
+    d, uv = scene()
+    n = 7
+    source = run.open_inputs(np.stack([(d * 1000).astype(np.uint16)] * n), Intrinsics(W, H, 300.0, 300.0, W / 2, H / 2))
+    pred = SimpleNamespace(frames=np.arange(n), source=source, joints2d=np.stack([uv] * n),
+                           scores=np.full((n, 43), 0.9), flagged=np.zeros(n, bool), flag_reasons=("",) * n,
+                           config=SimpleNamespace(fps=10.0))
+    monkeypatch.setattr(run, "GIF_MAX_FRAMES", 3)
+    assert run.gif_step(7) == 3 and run.gif_step(3) == 1
+    run._save_overlays(pred, tmp_path, overlays=True, video="v.gif")
+    assert len(list((tmp_path / "overlays").glob("*.png"))) == 7
+    with Image.open(tmp_path / "v.gif") as gif:
+        assert gif.n_frames == 3 and gif.info["duration"] == 300          # frames 0, 3, 6; 100 ms x 3
+    assert "one frame in 3" in run._video_name("v.gif", 7) and run._video_name("v.mp4", 7) == "v.mp4"

@@ -131,8 +131,13 @@ class Prediction:
             _write_reasons(out / "flagged.csv", flags)
         return (["joints3d.csv", "joints2d.csv"] + (["mask/"] if self.masks else [])
                 + (["overlays/", "contact_sheet.png"] if overlays else [])
-                + ([video] if video else []) + refined + (["flagged.csv"] if flags else [])
+                + ([_video_name(video, len(self.frames))] if video else []) + refined + (["flagged.csv"] if flags else [])
                 + (["skipped.csv"] if self.skipped else []))
+
+
+def _video_name(video: str, frames: int) -> str:
+    step = gif_step(frames) if video.lower().endswith(".gif") else 1
+    return video if step == 1 else f"{video} (one frame in {step}: a GIF holds its frames in memory; an .mp4 has them all)"
 
 
 def _write_reasons(path: Path, rows) -> None:
@@ -198,6 +203,16 @@ def _depth_frames(pred: Prediction):
                 yield pos[int(fr)], depth_metres(depth[j])
 
 
+#: a GIF's writer (Pillow) holds every frame until the end: a longer sequence's GIF takes every k-th frame
+#: (a preview at the real speed); an .mp4 is streamed and has them all
+GIF_MAX_FRAMES = 600
+
+
+def gif_step(frames: int) -> int:
+    """k: a GIF of `frames` frames takes every k-th one (1 up to GIF_MAX_FRAMES)."""
+    return max(1, -(-frames // GIF_MAX_FRAMES))
+
+
 def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | None) -> None:
     from ..viz.overlay import contact_sheet, overlay_panel, sheet_frames, write_video
     if pred.source is None:
@@ -215,7 +230,8 @@ def _save_overlays(pred: Prediction, out: Path, overlays: bool, video: str | Non
                     sheet.append((img, f"frame {fr}"))
             yield img
     if video:
-        write_video(out / video, images(), pred.config.fps)
+        step = gif_step(len(pred.frames)) if video.lower().endswith(".gif") else 1
+        write_video(out / video, (img for k, img in enumerate(images()) if k % step == 0), pred.config.fps / step)
     else:
         for _ in images():
             pass

@@ -247,7 +247,7 @@ def write_video(path, frames_rgb, fps: float) -> None:
         raise InputError(f"video '{path}': no frames to write")
     if path.suffix.lower() == ".gif":
         from PIL import Image
-        imgs = [Image.fromarray(f) for f in frames]
+        imgs = (Image.fromarray(f) for f in frames)     # Pillow still keeps each frame (palette) to the end
         atomic_write(path, lambda fh: Image.fromarray(first).save(
             fh, format="GIF", save_all=True, append_images=imgs, duration=int(round(1000 / fps)), loop=0))
         return
