@@ -56,12 +56,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from rgbddog.body.dog import Dog, make_dog, measure_withers_height  # noqa: E402
+from rgbddog.body.dog import (Dog, make_dog, measure_body_length, measure_withers_back,  # noqa: E402
+                              measure_withers_height, midline_section, section_top)
 from rgbddog.body.params import PRESET_NAMES, preset, random_params  # noqa: E402
 from rgbddog.body.skeleton import JOINT_INDEX as J  # noqa: E402
 
-FRONT_TRUNK = ("spine01", "spine02", "lShoulder", "rShoulder", "lArm", "rArm")
-REAR_TRUNK = ("root", "spine01", "lLeg", "rLeg")
 HEAD = ("head",)
 
 
@@ -85,13 +84,9 @@ def _len(X, a, b) -> float:
 
 
 def body_length(dog: Dog, H: float) -> tuple[float, float, float]:
-    """(length, z of the point of shoulder, z of the point of buttock), mesh, metres (module doc)."""
-    V, X = dog.neutral_vertices, dog.neutral_joints
-    y_sh, y_hip = X[J["lArm"], 1], X[J["lLeg"], 1]
-    front = _mask(dog, FRONT_TRUNK) & (np.abs(V[:, 1] - y_sh) < 0.05 * H)
-    rear = _mask(dog, REAR_TRUNK) & (np.abs(V[:, 1] - y_hip) < 0.05 * H)
-    z_f, z_r = float(V[front, 2].max()), float(V[rear, 2].min())
-    return z_f - z_r, z_f, z_r
+    """(length, z of the point of shoulder, z of the point of buttock), mesh, metres (module doc;
+    `measure_body_length`, which anatomy 2's make_dog corrects the trunk with)."""
+    return measure_body_length(dog.neutral_vertices, dog.weights, dog.neutral_joints, H)
 
 
 def brisket_height(dog: Dog) -> float:
@@ -115,11 +110,7 @@ def head_frame(dog: Dog):
 def sagittal_section(dog: Dog, per_segment: int = 8) -> np.ndarray:
     """(N, 3) points of the standing mesh's cross-section with the midline plane x = 0 (the polyline
     of triangle edges crossing the plane, each segment sampled at `per_segment` points)."""
-    import trimesh
-    mesh = trimesh.Trimesh(dog.neutral_vertices, dog.faces, process=False)
-    seg = trimesh.intersections.mesh_plane(mesh, [1.0, 0.0, 0.0], [0.0, 0.0, 0.0])
-    s = np.linspace(0.0, 1.0, per_segment)[:, None, None]
-    return (seg[None, :, 0] * (1 - s) + seg[None, :, 1] * s).reshape(-1, 3)
+    return midline_section(dog.neutral_vertices, dog.faces, per_segment)
 
 
 def head_profile(dog: Dog, samples: int = 130, section: np.ndarray | None = None):
@@ -184,9 +175,7 @@ def surface_top(dog: Dog, z: float, y_lo: float, y_hi: float, section: np.ndarra
     """Height of the top of the standing mesh in the midline plane at forward position z (its sagittal
     section, between y_lo and y_hi), metres; NaN if the section has no point there."""
     P = sagittal_section(dog) if section is None else section
-    span = np.ptp(dog.neutral_joints[:, 2])
-    sel = (np.abs(P[:, 2] - z) < 0.004 * span) & (P[:, 1] > y_lo) & (P[:, 1] < y_hi)
-    return float(P[sel, 1].max()) if sel.any() else float("nan")
+    return section_top(P, z, y_lo, y_hi, 0.004 * np.ptp(dog.neutral_joints[:, 2]))
 
 
 def neck_crest_angle(dog: Dog, H: float, section: np.ndarray | None = None) -> float:
@@ -203,10 +192,9 @@ def neck_crest_angle(dog: Dog, H: float, section: np.ndarray | None = None) -> f
 
 def withers_back(dog: Dog, H: float, section: np.ndarray | None = None) -> float:
     """Withers height as a breed standard measures it: the topline immediately behind the shoulder
-    blades (10 % of H behind the scapula tops, joints l/rShoulder), on the mesh's midline section."""
-    X = dog.neutral_joints
-    z = X[[J["lShoulder"], J["rShoulder"]], 2].mean() - 0.10 * H
-    return surface_top(dog, z, 0.3 * H, 1.6 * H, section)
+    blades (10 % of H behind the scapula tops, joints l/rShoulder), on the mesh's midline section
+    (`measure_withers_back`, which anatomy 2's make_dog scales the dog by)."""
+    return measure_withers_back(sagittal_section(dog) if section is None else section, dog.neutral_joints, H)
 
 
 def measure(dog: Dog) -> dict:
@@ -533,11 +521,14 @@ def main(argv=None) -> int:
     ap.add_argument("--heads", type=Path, default=None, help="PNG of every preset's head with the stop")
     ap.add_argument("--json", type=Path, default=None, help="write every measurement as JSON")
     ap.add_argument("--presets", default=",".join(PRESET_NAMES), help="comma-separated presets")
+    ap.add_argument("--anatomy", type=int, choices=(1, 2), default=1,
+                    help="generator version: 1 the training data's dogs, 2 the revised one (docs/anatomy.md)")
     args = ap.parse_args(argv)
     t0 = time.time()
-    dogs = [make_dog(preset(n)) for n in args.presets.split(",") if n]
+    a = args.anatomy
+    dogs = [make_dog(preset(n, a), anatomy=a) for n in args.presets.split(",") if n]
     rows = [measure(d) for d in dogs]
-    rand = [measure(make_dog(random_params(s))) for s in range(args.random)]
+    rand = [measure(make_dog(random_params(s, anatomy=a), anatomy=a)) for s in range(args.random)]
     if args.json:
         args.json.write_text(json.dumps({"presets": rows, "random": rand}, indent=1))
     if rows:

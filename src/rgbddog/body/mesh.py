@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..shipped import TEMPLATE_MESH, asset_path
-from .params import DogParams
+from .params import DogParams, check_anatomy
 from .skeleton import JOINT_INDEX as J, NUM_JOINTS
 from .stance import neutral_joints
 
@@ -40,15 +40,19 @@ class Primitives:
     blend: float               # smooth-union radius, metres
 
 
-def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: float = 0.1) -> Primitives:
+def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: float = 0.1, anatomy: int = 1,
+                    trunk_length: float | None = None) -> Primitives:
     """Capsules of a dog in its neutral stance; the list is the same for every dog.
 
     ear_thickness: ear flap half-thickness / ear length (the template uses fat
     ears so that marching cubes resolves them; real dogs get thin ones).
+    anatomy: 1 or 2 (docs/anatomy.md: the first neck capsule along the neck, cranium ending at the stop,
+    muzzle from the stop to the nose joint). trunk_length: as `stance.neutral_joints`, metres.
     """
-    X = neutral_joints(p) if X is None else X
+    v2 = check_anatomy(anatomy) == 2
+    X = neutral_joints(p, anatomy, trunk_length) if X is None else X
     H = p.withers_height
-    L = p.body_length_ratio * H
+    L = p.body_length_ratio * H if trunk_length is None else trunk_length
     elbow_h = p.leg_length_ratio * H
     chest_depth = H - elbow_h
     chest_w = p.chest_width_ratio * H
@@ -83,7 +87,9 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     chain = ("spine02", "neck01", "neck02", "neck03", "neck04", "head")
     for k in range(5):
         a, b = X[J[chain[k]]], X[J[chain[k + 1]]]
-        if k == 0:
+        if k == 0 and v2:
+            a = b - 0.5 * (X[J["neck02"]] - b)     # in line with the neck, not rising steeply out of the chest
+        elif k == 0:
             a = a + np.array([0, -0.1 * chest_depth, 0.02 * L])
         r0 = neck_r * (1.15 - 0.08 * k) * np.sqrt(bulk)
         r1 = neck_r * (1.15 - 0.08 * (k + 1)) * np.sqrt(bulk)
@@ -97,11 +103,26 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     up = np.cross(axis, x_ref)
     up /= np.linalg.norm(up)
     cr = 0.6 * head_w
-    add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + 0.75 * skull * axis + 0.25 * cr * up,
-        [cr, cr], [0.9 * cr, 0.85 * cr])
     mw = 0.55 * p.muzzle_width_ratio * head_w
-    add("head", head + 0.8 * skull * axis - 0.05 * cr * up, nose - 0.5 * mw * axis,
-        [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
+    if v2:
+        # the cranium's round front (cap radius 0.875 cr) ends at the stop; the muzzle starts there with its
+        # top a stop depth below the cranium's front top ((0.25 + 0.85) cr): 0.05 cr for the longest muzzles
+        # (sighthounds' "scarcely perceptible stop") to 0.25 cr for the shortest (brachycephalic); its round
+        # tip (cap radius 0.825 mw) ends at the nose joint, and the nose joint stays inside it
+        t_cranium = max(skull - 0.9 * cr, 0.3 * skull)
+        depth = 0.25 - 0.2 * min(max((p.muzzle_ratio - 0.15) / 0.95, 0.0), 1.0)
+        up_stop = (1.1 - depth) * cr - mw
+        t_tip = float(np.linalg.norm(nose - head)) - 0.825 * mw
+        t_stop = min(skull, t_tip - 0.2 * mw)      # a short muzzle: a ball ending at the nose
+        add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + t_cranium * axis + 0.25 * cr * up,
+            [cr, cr], [0.9 * cr, 0.85 * cr])
+        add("head", head + t_stop * axis + up_stop * up, head + t_tip * axis + min(up_stop, 0.4 * mw) * up,
+            [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
+    else:
+        add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + 0.75 * skull * axis + 0.25 * cr * up,
+            [cr, cr], [0.9 * cr, 0.85 * cr])
+        add("head", head + 0.8 * skull * axis - 0.05 * cr * up, nose - 0.5 * mw * axis,
+            [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
 
     # ears: thin flaps
     for s in ("l", "r"):

@@ -141,24 +141,64 @@ _PRESET_TABLE = {
 PRESET_NAMES: tuple[str, ...] = tuple(_PRESET_TABLE)
 
 
-def preset(name: str) -> DogParams:
-    """Parameters of a named breed preset (see `PRESET_NAMES`)."""
+#: anatomy versions of the generator (docs/anatomy.md): 1 builds the dogs of the training data in use (the
+#: default, unchanged); 2 measures like the breed standards (withers behind the shoulder blades, body
+#: length on the mesh, neck base, stop and muzzle, limb segments) with the revised presets below
+ANATOMY_VERSIONS = (1, 2)
+
+# version 2 presets: the changes of docs/anatomy.md's preset table (breed standards, read on the version-2 dog)
+_PRESET_CHANGES_V2: dict[str, dict[str, float]] = {
+    "chihuahua": {"body_length_ratio": 1.05},
+    "jack_russell": {"body_length_ratio": 1.10, "muzzle_ratio": 0.90},
+    "dachshund": {"body_length_ratio": 1.75, "leg_length_ratio": 0.37},
+    "corgi": {"muzzle_ratio": 0.60},
+    "pug": {"body_length_ratio": 1.00},
+    "beagle": {"muzzle_ratio": 1.00},
+    "basset_hound": {"muzzle_ratio": 1.05},
+    "border_collie": {"body_length_ratio": 1.05, "muzzle_ratio": 1.00},
+    "labrador": {"body_length_ratio": 1.05, "muzzle_ratio": 1.00},
+    "german_shepherd": {"body_length_ratio": 1.135, "leg_length_ratio": 0.56, "muzzle_ratio": 1.00},
+    "husky": {"body_length_ratio": 1.05, "muzzle_ratio": 1.00},
+    "boxer": {"body_length_ratio": 1.00, "muzzle_ratio": 0.50},
+    "dalmatian": {"body_length_ratio": 1.08, "muzzle_ratio": 1.00},
+    "poodle": {"body_length_ratio": 1.05, "muzzle_ratio": 0.90},
+    "rottweiler": {"body_length_ratio": 1.11, "leg_length_ratio": 0.57, "tail_carriage_deg": 0.0},
+    "great_dane": {"body_length_ratio": 1.02},
+    "saint_bernard": {"leg_length_ratio": 0.55},
+}
+
+
+def check_anatomy(anatomy) -> int:
+    """The anatomy version as an int (`ANATOMY_VERSIONS`); anything else: a one-line ParamsError."""
+    if isinstance(anatomy, bool) or anatomy not in ANATOMY_VERSIONS:
+        raise ParamsError(f"anatomy = {anatomy!r} is not an anatomy version; use 1 (the default: the dogs of the "
+                          "training data in use) or 2 (revised, docs/anatomy.md)")
+    return int(anatomy)
+
+
+def preset(name: str, anatomy: int = 1) -> DogParams:
+    """Parameters of a named breed preset (see `PRESET_NAMES`); anatomy 2: the revised values."""
     key = name.strip().lower().replace("-", "_").replace(" ", "_")
     if key not in _PRESET_TABLE:
         raise ParamsError(f"unknown breed '{name}'; run 'rgbddog dog list' for the {len(PRESET_NAMES)} presets")
-    return DogParams(key, *_PRESET_TABLE[key]).validate()
+    p = DogParams(key, *_PRESET_TABLE[key])
+    if check_anatomy(anatomy) == 2:
+        p = dataclasses.replace(p, **_PRESET_CHANGES_V2.get(key, {}))
+    return p.validate()
 
 
-def random_params(seed: int, name: str | None = None) -> DogParams:
+def random_params(seed: int, name: str | None = None, anatomy: int = 1) -> DogParams:
     """A new plausible dog: a random blend of three presets, perturbed, at a random size.
 
     Blending presets keeps proportions that go together (short legs with a
     long back, say); the perturbation (8% of each range) makes it a new dog.
+    anatomy 2 blends the version-2 presets (the same draws: a seed picks the same breeds and weights).
     """
+    anatomy = check_anatomy(anatomy)
     rng = np.random.default_rng(seed)
     picks = rng.choice(len(PRESET_NAMES), size=3, replace=False)
     w = rng.dirichlet(np.ones(3))
-    vec = sum(wi * preset(PRESET_NAMES[i]).to_vector() for wi, i in zip(w, picks))
+    vec = sum(wi * preset(PRESET_NAMES[i], anatomy).to_vector() for wi, i in zip(w, picks))
     lo = np.array([PARAM_SPECS[n][0] for n in PARAM_NAMES])
     hi = np.array([PARAM_SPECS[n][1] for n in PARAM_NAMES])
     vec = vec + rng.normal(0.0, 0.08, size=vec.shape) * (hi - lo)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .params import DogParams
+from .params import DogParams, check_anatomy
 from .rotations import align_vectors, matrix_to_quat
 from .skeleton import JOINT_INDEX as J, NUM_JOINTS, PARENTS
 
@@ -28,10 +28,51 @@ def _dir(elev_deg: float, back: bool = False) -> np.ndarray:
     return np.array([0.0, math.sin(e), -math.cos(e) if back else math.cos(e)])
 
 
-def neutral_joints(p: DogParams) -> np.ndarray:
-    """(43, 3) joint positions of the standing dog, metres, body frame."""
+#: anatomy 2: the upper arm's share of the fore leg (scapula top to toe tip), Fischer & Lilje's 27 %
+HUMERUS_FRACTION = 0.27
+#: anatomy 2: tibia / forearm (Sammett: the leg is longer than the forearm; docs/anatomy.md G6: 1.1-1.3)
+TIBIA_OVER_FOREARM = 1.2
+
+
+def _elbow_back_v2(y_scapula, y_arm, elbow_h, rest_len):
+    """Anatomy 2 fore leg: how far the elbow, and the scapula top above it, lie behind the shoulder joint,
+    metres. The humerus (shoulder joint at y_arm down to the elbow) is HUMERUS_FRACTION of the fore leg
+    (scapula + humerus + rest_len: forearm, metacarpus, digits); the scapula's length grows with the
+    return it lies back by, so this is a fixed point (a contraction: 30 steps reach 1e-12)."""
+    hum_drop, scap_drop = y_arm - elbow_h, y_scapula - y_arm
+    back = 0.0
+    for _ in range(30):
+        humerus = HUMERUS_FRACTION / (1.0 - HUMERUS_FRACTION) * (math.hypot(scap_drop, back) + rest_len)
+        back = math.sqrt(max(humerus ** 2 - hum_drop ** 2, 0.0))
+    return back
+
+
+def _stifle(hip, hock, femur, tibia):
+    """The stifle (y, z) in the sagittal plane: femur from the hip and tibia from the hock, in front of the
+    hip-hock line (the intersection of the two circles; the femur stretched along the line if they miss)."""
+    hip, hock = np.asarray(hip, float), np.asarray(hock, float)
+    d_vec = hock - hip
+    d = float(np.linalg.norm(d_vec))
+    u = d_vec / d
+    a = (femur ** 2 - tibia ** 2 + d ** 2) / (2 * d)
+    h = math.sqrt(max(femur ** 2 - a ** 2, 0.0))
+    normal = np.array([u[1], -u[0]])            # (y, z): perpendicular to the line, pointing forward
+    if normal[1] < 0:
+        normal = -normal
+    return hip + a * u + h * normal
+
+
+def neutral_joints(p: DogParams, anatomy: int = 1, trunk_length: float | None = None) -> np.ndarray:
+    """(43, 3) joint positions of the standing dog, metres, body frame.
+
+    anatomy: 1 (the training data's dogs) or 2 (docs/anatomy.md: neck base in front of the withers,
+    humerus 27 % of the fore leg with the elbow under the scapula top, femur = scapula, tibia 1.2 x
+    forearm). trunk_length: the joint-to-joint trunk length L, metres, instead of body_length_ratio x H
+    (anatomy 2's `make_dog` passes it so that the mesh's body length is the asked one).
+    """
+    v2 = check_anatomy(anatomy) == 2
     H = p.withers_height
-    L = p.body_length_ratio * H                 # point of shoulder .. point of buttock
+    L = p.body_length_ratio * H if trunk_length is None else trunk_length   # point of shoulder .. point of buttock
     elbow_h = p.leg_length_ratio * H
     chest_depth = H - elbow_h
     chest_w = p.chest_width_ratio * H
@@ -55,11 +96,19 @@ def neutral_joints(p: DogParams) -> np.ndarray:
         # fore leg: scapula top -> point of shoulder -> elbow -> carpus -> fetlock -> toe tip
         y_arm = elbow_h + 0.45 * chest_depth
         scap_drop = H - 0.04 * H - y_arm
-        put(f"{side}Shoulder", s * 0.28 * chest_w, H - 0.04 * H, z_point_shoulder - 0.75 * scap_drop)
-        put(f"{side}Arm", s * 0.42 * chest_w, y_arm, z_point_shoulder - 0.05 * L)
-        z_elbow = z_point_shoulder - 0.05 * L - (0.3 + 0.25 * ang) * (y_arm - elbow_h)
-        put(f"{side}Forearm", s * 0.40 * chest_w, elbow_h, z_elbow)
         y_carpus = max(0.28 * elbow_h, paw_h + 0.25 * paw_len)
+        z_arm = z_point_shoulder - 0.05 * L
+        if v2:
+            rest = (math.hypot(elbow_h - y_carpus, 0.02 * H) + math.hypot(y_carpus - paw_h, 0.25 * (y_carpus - paw_h))
+                    + math.hypot(paw_h - 0.12 * paw_len, 0.75 * paw_len))
+            z_elbow = z_arm - _elbow_back_v2(H - 0.04 * H, y_arm, elbow_h, rest)
+            z_scapula = z_elbow                  # elbow under the scapula top (pug, whippet standards)
+        else:
+            z_scapula = z_point_shoulder - 0.75 * scap_drop
+            z_elbow = z_arm - (0.3 + 0.25 * ang) * (y_arm - elbow_h)
+        put(f"{side}Shoulder", s * 0.28 * chest_w, H - 0.04 * H, z_scapula)
+        put(f"{side}Arm", s * 0.42 * chest_w, y_arm, z_arm)
+        put(f"{side}Forearm", s * 0.40 * chest_w, elbow_h, z_elbow)
         put(f"{side}Wrist", s * 0.36 * chest_w, y_carpus, z_elbow + 0.02 * H)
         put(f"{side}Hand", s * 0.36 * chest_w, paw_h, z_elbow + 0.02 * H + 0.25 * (y_carpus - paw_h))
         put(f"{side}Finger", s * 0.36 * chest_w, 0.12 * paw_len, z_elbow + 0.02 * H + 0.25 * (y_carpus - paw_h) + 0.75 * paw_len)
@@ -69,17 +118,35 @@ def neutral_joints(p: DogParams) -> np.ndarray:
         y_hip = X[J["root"], 1] - 0.12 * H
         z_hip = -0.06 * L
         put(f"{side}Leg", s * 0.38 * hip_w, y_hip, z_hip)
-        y_hock = 0.27 * H * (0.8 + 0.4 * p.leg_length_ratio)
-        y_stifle = 0.5 * (y_hip + y_hock) + 0.05 * H
-        put(f"{side}LowerLeg", s * 0.42 * hip_w, y_stifle, z_hip + (0.12 + 0.1 * ang) * H)
-        z_hock = z_hip - (0.08 + 0.14 * ang) * H
+        if v2:
+            # femur as long as the scapula, tibia TIBIA_OVER_FOREARM x the forearm, the hock at a third of the
+            # way from the carpus to the elbow (a labrador's 0.27 H), the stifle bent 130 deg (straight
+            # rear) .. 100 deg (angulated)
+            femur = float(np.linalg.norm(X[J[f"{side}Shoulder"]] - X[J[f"{side}Arm"]]))
+            tibia = TIBIA_OVER_FOREARM * float(np.linalg.norm(X[J[f"{side}Forearm"]] - X[J[f"{side}Wrist"]]))
+            y_hock = y_carpus + 0.35 * (elbow_h - y_carpus)
+            drop = y_hip - y_hock
+            reach = math.sqrt(femur ** 2 + tibia ** 2 - 2 * femur * tibia * math.cos(math.radians(130.0 - 30.0 * ang)))
+            z_hock = z_hip - math.sqrt(max(reach ** 2 - drop ** 2, 0.0))
+            y_stifle, z_stifle = _stifle((y_hip, z_hip), (y_hock, z_hock), femur, tibia)
+        else:
+            y_hock = 0.27 * H * (0.8 + 0.4 * p.leg_length_ratio)
+            y_stifle, z_stifle = 0.5 * (y_hip + y_hock) + 0.05 * H, z_hip + (0.12 + 0.1 * ang) * H
+            z_hock = z_hip - (0.08 + 0.14 * ang) * H
+        put(f"{side}LowerLeg", s * 0.42 * hip_w, y_stifle, z_stifle)
         put(f"{side}Ankle", s * 0.36 * hip_w, y_hock, z_hock)
         put(f"{side}Foot", s * 0.36 * hip_w, paw_h, z_hock + (0.02 + 0.03 * (1 - ang)) * H)
         put(f"{side}Toe", s * 0.36 * hip_w, 0.12 * paw_len, X[J[f"{side}Foot"], 2] + 0.75 * paw_len)
 
     # neck: four vertebrae-like joints on a gentle curve, ending at the skull base
     neck_len = p.neck_length_ratio * H
-    base = X[J["spine02"]] + np.array([0.0, 0.06 * H, 0.06 * H])
+    if v2:
+        # the neck leaves the back just in front of the withers: its base half a neck diameter below the
+        # topline (mesh.py's trunk top), so the crest flows out of the back at the neck's angle
+        y_top = y_spine + 0.1 * chest_depth - 0.02 * H
+        base = np.array([0.0, y_top - 0.5 * p.neck_thickness_ratio * H, X[J["lShoulder"], 2] + 0.05 * H])
+    else:
+        base = X[J["spine02"]] + np.array([0.0, 0.06 * H, 0.06 * H])
     X[J["neck01"]] = base
     chain = ("neck01", "neck02", "neck03", "neck04", "head")
     for k in range(1, 5):
