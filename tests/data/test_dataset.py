@@ -314,3 +314,24 @@ def test_each_unit_draws_its_sensor_and_noise(tmp_path):
         DatasetConfig(**(cfg.__dict__ | {"sensors": ("kinect_v9",)})).validate()
     with pytest.raises(InputError, match="got 'fog'"):
         DatasetConfig(**(cfg.__dict__ | {"noises": ("fog",)})).validate()
+
+
+def test_anatomy_2_is_opt_in_and_checked(tmp_path):
+    """"anatomy": 2 builds our dogs with the revised generator (docs/anatomy.md); absent or 1, a config and its
+    hash are as before the field existed (hashes computed with the code of ec679d2)."""
+    from rgbddog.body.params import preset, random_params
+    from rgbddog.data.dataset import _dog_params, config_hash
+    cfg = DatasetConfig(**SMALL).validate()
+    assert cfg.anatomy == 1 and config_hash(cfg.__dict__) == "42b59d17f9453b98"
+    assert config_hash({k: v for k, v in cfg.__dict__.items() if k != "anatomy"}) == "42b59d17f9453b98"
+    rand = DatasetConfig(**(SMALL | {"random_dogs": 3, "anatomy": 1})).validate()
+    assert config_hash(rand.__dict__) == "973f826b3b834b2d"
+    path = tmp_path / "v2.json"
+    path.write_text(json.dumps(SMALL | {"random_dogs": 3, "anatomy": 2}))
+    v2 = DatasetConfig.from_file(path)
+    assert v2.anatomy == 2 and config_hash(v2.__dict__) != config_hash(rand.__dict__)
+    assert _dog_params("jack_russell", 2) == preset("jack_russell", 2) != preset("jack_russell")
+    assert _dog_params("random:1", 2) == random_params(1, anatomy=2)
+    for bad in (0, 3, 1.5, "2", True):
+        with pytest.raises(InputError, match=r"anatomy must be 1 .* or 2"):
+            DatasetConfig(**(SMALL | {"anatomy": bad})).validate()

@@ -150,7 +150,7 @@ ANATOMY_VERSIONS = (1, 2)
 _PRESET_CHANGES_V2: dict[str, dict[str, float]] = {
     "chihuahua": {"body_length_ratio": 1.05},
     "jack_russell": {"body_length_ratio": 1.10, "muzzle_ratio": 0.90},
-    "dachshund": {"body_length_ratio": 1.75, "leg_length_ratio": 0.37},
+    "dachshund": {"body_length_ratio": 1.75, "leg_length_ratio": 0.35},
     "corgi": {"muzzle_ratio": 0.60},
     "pug": {"body_length_ratio": 1.00},
     "beagle": {"muzzle_ratio": 1.00},
@@ -162,7 +162,7 @@ _PRESET_CHANGES_V2: dict[str, dict[str, float]] = {
     "boxer": {"body_length_ratio": 1.00, "muzzle_ratio": 0.50},
     "dalmatian": {"body_length_ratio": 1.08, "muzzle_ratio": 1.00},
     "poodle": {"body_length_ratio": 1.05, "muzzle_ratio": 0.90},
-    "rottweiler": {"body_length_ratio": 1.11, "leg_length_ratio": 0.57, "tail_carriage_deg": 0.0},
+    "rottweiler": {"body_length_ratio": 1.11, "leg_length_ratio": 0.52, "tail_carriage_deg": 0.0},
     "great_dane": {"body_length_ratio": 1.02},
     "saint_bernard": {"leg_length_ratio": 0.55},
 }
@@ -231,7 +231,7 @@ def _numbers(value, where: str, length: int | None = None) -> np.ndarray:
     return np.array(value, dtype=np.float64)
 
 
-def _shape_file(d: dict, spec: str, nested: bool) -> "DogParams | EstimatedShape":
+def _shape_file(d: dict, spec: str, nested: bool, anatomy: int = 1) -> "DogParams | EstimatedShape":
     """The dict of a predict shape.json -> its dog spec (see the module doc)."""
     unknown = sorted(set(d) - set(SHAPE_FILE_KEYS))
     if unknown or nested:
@@ -246,13 +246,13 @@ def _shape_file(d: dict, spec: str, nested: bool) -> "DogParams | EstimatedShape
     shape = d.get("shape")
     if not isinstance(shape, str) or shape == "estimate":
         raise ParamsError(f"shape file '{spec}' has no coefficients and no preset or params file in 'shape'")
-    return _read_spec(shape, nested=True)
+    return _read_spec(shape, nested=True, anatomy=anatomy)
 
 
-def _read_spec(spec: str, nested: bool = False) -> "DogParams | EstimatedShape":
+def _read_spec(spec: str, nested: bool = False, anatomy: int = 1) -> "DogParams | EstimatedShape":
     path = Path(spec)
     if not (spec.endswith(".json") or path.is_file()):
-        return preset(spec)
+        return preset(spec, anatomy)
     if path.is_dir():
         raise ParamsError(f"params file '{spec}' is a folder; give a preset name or a JSON file")
     if not path.is_file():
@@ -263,23 +263,25 @@ def _read_spec(spec: str, nested: bool = False) -> "DogParams | EstimatedShape":
         why = "empty" if not path.stat().st_size else f"not valid JSON ({str(e)[:100]})"
         raise ParamsError(f"params file '{spec}' is {why}; write it with 'rgbddog dog random'") from None
     if isinstance(d, dict) and any(k in d for k in SHAPE_FILE_KEYS):
-        return _shape_file(d, spec, nested)
+        return _shape_file(d, spec, nested, anatomy)
     try:
         return params_from_dict(d)
     except (TypeError, ParamsError) as e:
         raise ParamsError(f"params file '{spec}': {e}") from None
 
 
-def read_dog_spec(spec: str) -> "DogParams | EstimatedShape":
+def read_dog_spec(spec: str, anatomy: int = 1) -> "DogParams | EstimatedShape":
     """A preset name, a params JSON or a predict shape.json -> checked parameters, or the estimated shape
-    of a shape.json with coefficients (cheap: nothing is built; `dog_from_spec` builds the dog)."""
-    return _read_spec(str(spec))
+    of a shape.json with coefficients (cheap: nothing is built; `dog_from_spec` builds the dog).
+    anatomy: the version whose preset a preset name gives (`preset`)."""
+    return _read_spec(str(spec), anatomy=anatomy)
 
 
-def load_params(spec: str) -> DogParams:
-    """A preset name, the path of a params JSON file or a shape.json of a given dog -> checked parameters.
+def load_params(spec: str, anatomy: int = 1) -> DogParams:
+    """A preset name, the path of a params JSON file or a shape.json of a given dog -> checked parameters
+    (a preset name: anatomy version `anatomy`'s preset).
     A shape.json of an estimated dog has no parameters (a one-line ParamsError): use `dog_from_spec`."""
-    s = read_dog_spec(spec)
+    s = read_dog_spec(spec, anatomy)
     if isinstance(s, EstimatedShape):
         raise ParamsError(f"'{spec}' is an estimated dog (shape-model coefficients), not dog parameters; "
                           "it works where a dog is built from a spec (--shape)")

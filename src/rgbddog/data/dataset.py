@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ..body.dog import make_dog
-from ..body.params import load_params, random_params
+from ..body.params import ANATOMY_VERSIONS, load_params, random_params
 from ..camera import SENSORS, Intrinsics, orbit_pose
 from ..errors import InputError
 from ..files import atomic_write_text, pid_alive
@@ -92,6 +92,9 @@ class DatasetConfig:
     # `noises` (seeded); empty: `sensor` and `noise` for every unit, and the config's hash unchanged
     sensors: tuple[str, ...] = ()
     noises: tuple[str, ...] = ()
+    # the procedural dogs' generator (presets and random dogs; not the external meshes): 1 the dogs of the
+    # training data in use, 2 the revised anatomy of docs/anatomy.md; 1 leaves the config's hash unchanged
+    anatomy: int = 1
     note: str = ""                           # free text for people; not part of the hash
 
     @staticmethod
@@ -126,8 +129,11 @@ class DatasetConfig:
                 raise InputError(f"dataset config: noise must be one of {', '.join(NOISE_MODELS)} (got '{noise}')")
         if not 1 <= self.cameras <= 64 or self.frame_step < 1 or self.crop_size < 32:
             raise InputError("dataset config: need 1..64 cameras, frame_step >= 1, crop_size >= 32")
+        if isinstance(self.anatomy, bool) or self.anatomy not in ANATOMY_VERSIONS:
+            raise InputError(f"dataset config: anatomy must be 1 (the dogs of the training data in use) or 2 "
+                             f"(revised, docs/anatomy.md), got {self.anatomy!r}")
         for name in self.dogs:
-            load_params(name)
+            load_params(name, self.anatomy)
         for path in self.captures:
             if not Path(path).is_file():
                 raise InputError(f"dataset config: capture file '{path}' not found")
@@ -183,17 +189,17 @@ def handler_legs(root_path: np.ndarray, rng: np.random.Generator) -> tuple:
     return tuple(Box((x + dx, 0.425, z), (0.12, 0.85, 0.14)) for dx in (-0.11, 0.11))
 
 
-def _dog_params(name: str):
+def _dog_params(name: str, anatomy: int = 1):
     if name.startswith("random:"):
-        return random_params(int(name.split(":")[1]))
-    return load_params(name)
+        return random_params(int(name.split(":")[1]), anatomy=anatomy)
+    return load_params(name, anatomy)
 
 
 @functools.lru_cache(maxsize=4)
-def _cached_dog(name: str):
-    """make_dog (~1 s) once per dog and process: a worker's next shard is often the same dog's next motion
-    (units are dog-major). The Dog is only read."""
-    return make_dog(_dog_params(name))
+def _cached_dog(name: str, anatomy: int = 1):
+    """make_dog (~1 s; anatomy 2 ~2 s) once per dog and process: a worker's next shard is often the same
+    dog's next motion (units are dog-major). The Dog is only read."""
+    return make_dog(_dog_params(name, anatomy), anatomy=anatomy)
 
 
 EXTERNAL, CLIP = "external:", "clip:"        # unit prefixes: an external mesh (its path), one of its clips
@@ -226,7 +232,7 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
 _HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False,
-                  "coat_m": [], "sensors": [], "noises": []}
+                  "coat_m": [], "sensors": [], "noises": [], "anatomy": 1}
 _NOT_HASHED = ("note",)
 
 
@@ -360,7 +366,7 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
         ext, dog, scale = _external_dog(cfg, dog_name, index)
         extra_attrs["withers"] = scale * ext.withers_height
     else:
-        dog = _cached_dog(dog_name)
+        dog = _cached_dog(dog_name, cfg.anatomy)
         if cfg.coat_m:
             from ..body.coat import coated
             rng_coat = np.random.default_rng([cfg.seed, index, 23])
