@@ -30,5 +30,100 @@ def _checksums(dog, joints):
 @pytest.mark.parametrize("spec", sorted(V1_CHECKSUMS))
 def test_version_1_builds_todays_dogs(spec):
     p = random_params(int(spec.split(":")[1])) if spec.startswith("random:") else preset(spec)
-    got = _checksums(make_dog(p), neutral_joints(p))
+    got = _checksums(make_dog(p, anatomy=1), neutral_joints(p, anatomy=1))
     np.testing.assert_allclose(got, V1_CHECKSUMS[spec], rtol=1e-12, atol=0)
+
+
+def test_version_1_is_the_default():
+    from rgbddog.body.params import PRESET_NAMES
+    for name in PRESET_NAMES:
+        assert preset(name) == preset(name, 1)
+    for seed in range(5):
+        assert random_params(seed) == random_params(seed, anatomy=1)
+        assert random_params(seed, anatomy=2) != random_params(seed)   # the v2 presets blended, same draws
+
+
+def test_a_bad_anatomy_version_is_refused():
+    from rgbddog.body.params import ParamsError
+    from rgbddog.errors import InputError
+    assert issubclass(ParamsError, InputError)
+    for call in (lambda: preset("labrador", 3), lambda: random_params(1, anatomy=0),
+                 lambda: neutral_joints(preset("labrador"), anatomy="2"), lambda: make_dog(preset("pug"), anatomy=True)):
+        with pytest.raises(ParamsError, match=r"not an anatomy version; use 1 .* or 2"):
+            call()
+
+
+@pytest.fixture(scope="module")
+def anatomy():
+    import importlib.util
+    import sys
+    from pathlib import Path
+    script = Path(__file__).resolve().parents[2] / "scripts" / "anatomy_table.py"
+    spec = importlib.util.spec_from_file_location("anatomy_table", script)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["anatomy_table"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+MESOCEPHALIC = ("labrador", "border_collie", "german_shepherd", "husky")
+
+
+@pytest.mark.parametrize("name", MESOCEPHALIC + ("boxer",))
+def test_version_2_presets_measure_like_their_standards(anatomy, name):
+    from rgbddog.body.mesh import body_primitives
+    from rgbddog.body.skeleton import JOINT_INDEX as J
+    p = preset(name, 2)
+    dog = make_dog(p, anatomy=2)
+    m = anatomy.measure(dog)
+    flags = anatomy.check(name, m)
+    # G1: the asked height is the withers as the standards measure it (behind the shoulder blades)
+    assert abs(m["withers_m"] / p.withers_height - 1) < 0.03
+    # G3: the mesh's point of shoulder to point of buttock is the asked body length (one correction step)
+    assert abs(m["body_len_ratio"] - p.body_length_ratio) < 0.05
+    for key in ("body_len_ratio", "chest_depth_ratio", "cfr", "fore_humerus", "fore_scapula"):
+        assert not flags[key][4], (key, flags[key])
+    assert 0.45 * 0.9 <= m["chest_depth_ratio"] <= 0.55 * 1.1
+    # G2: the first neck capsule (chest -> neck01) leaves the withers at the neck's angle, not near-vertically
+    prims = body_primitives(p, neutral_joints(p, 2), anatomy=2)
+    k = int(np.nonzero((prims.joint == J["spine02"]))[0][1])        # the fore chest, then the first neck capsule
+    first = prims.end[k] - prims.start[k]
+    elev = np.degrees(np.arctan2(first[1], np.hypot(first[0], first[2])))
+    assert abs(elev - p.neck_angle_deg) < 10 and abs(m["neck_angle_deg"] - p.neck_angle_deg) < 15
+    assert m["gen_over_back"] < 1.15                                 # no neck hump above the withers
+    # G4: a muzzle with a stop; G5, G6: limb segments
+    assert (m["cfr"] > 0.3 or name == "boxer") and m["cfr"] > 0.1 and m["stop_crease"] > anatomy.NO_STOP_CREASE
+    assert 0.24 <= m["fore_humerus"] <= 0.30
+    assert 0.9 <= m["femur_over_scapula"] <= 1.1 and 1.1 <= m["tibia_over_forearm"] <= 1.3
+
+
+def _capsule_head_profile(p):
+    """The dorsal midline profile of a version-2 dog's head on its capsule surface (`mesh.body_field`, the
+    surface the mesh is projected onto), sampled as the script's `head_profile` samples the mesh: (joints
+    (43, 3), t (n,) along the head axis from the head joint, h (n,) top of the head above the axis), metres."""
+    from rgbddog.body.mesh import body_field, body_primitives
+    from rgbddog.body.skeleton import JOINT_INDEX as J
+    X = neutral_joints(p, 2)
+    prims = body_primitives(p, X, anatomy=2)
+    o, nose = X[J["head"]], X[J["nose"]]
+    L = float(np.linalg.norm(nose - o))
+    axis = (nose - o) / L
+    up = np.array([0.0, 1.0, 0.0]) - axis[1] * axis
+    up /= np.linalg.norm(up)
+    t, hh = np.linspace(0.0, 1.3 * L, 130), np.linspace(-0.8 * L, 1.2 * L, 400)
+    P = o + t[:, None, None] * axis + hh[None, :, None] * up
+    inside = (body_field(P.reshape(-1, 3), prims) < 0).reshape(len(t), len(hh))
+    h = np.where(inside.any(1), hh[len(hh) - 1 - np.argmax(inside[:, ::-1], axis=1)], np.nan)
+    return X, t, h
+
+
+def test_every_random_version_2_dog_has_a_muzzle(anatomy):
+    """20 random dogs (seeds 0..19): muzzle / skull (CFR) > 0.1 and a stop (version 1: 7 of 50 without a
+    muzzle). Measured by the script's stop finder on the capsule surface's midline profile, not the mesh
+    (20 builds would take 40 s); the presets above and `anatomy_table.py --anatomy 2 --random` measure the mesh."""
+    from types import SimpleNamespace
+    for seed in range(20):
+        X, t, h = _capsule_head_profile(random_params(seed, anatomy=2))
+        lm = anatomy.head_landmarks(SimpleNamespace(neutral_joints=X), (t, h))
+        cfr = (lm["tip"] - lm["stop"]) / lm["stop"]
+        assert cfr > 0.1 and lm["crease"] > anatomy.NO_STOP_CREASE, (seed, cfr, lm["crease"])

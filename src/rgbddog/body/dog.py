@@ -123,7 +123,7 @@ def _standing_body(params: DogParams, anatomy: int, trunk_length: float | None =
     on the ground."""
     X = neutral_joints(params, anatomy, trunk_length)
     prims = body_primitives(params, X, anatomy=anatomy, trunk_length=trunk_length)
-    verts = transfer_template(prims)
+    verts = transfer_template(prims, anatomy=anatomy)
     weights = skinning_weights(verts, prims, params.withers_height)
     lift = -verts[:, 1].min()
     return X + [0.0, lift, 0.0], verts + [0.0, lift, 0.0], weights
@@ -160,7 +160,7 @@ def make_dog(params: DogParams, joints: np.ndarray | None = None, anatomy: int =
         return _make_dog_v2(params)
     X = neutral_joints(params) if joints is None else np.asarray(joints, dtype=np.float64)
     prims = body_primitives(params, X, anatomy=anatomy)
-    verts = transfer_template(prims)
+    verts = transfer_template(prims, anatomy=anatomy)
     weights = skinning_weights(verts, prims, params.withers_height)
     lift = -verts[:, 1].min()                 # paws touch the ground plane y = 0
     X = X + [0.0, lift, 0.0]

@@ -105,18 +105,31 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     cr = 0.6 * head_w
     mw = 0.55 * p.muzzle_width_ratio * head_w
     if v2:
-        # the cranium's round front (cap radius 0.875 cr) ends at the stop; the muzzle starts there with its
-        # top a stop depth below the cranium's front top ((0.25 + 0.85) cr): 0.05 cr for the longest muzzles
-        # (sighthounds' "scarcely perceptible stop") to 0.25 cr for the shortest (brachycephalic); its round
-        # tip (cap radius 0.825 mw) ends at the nose joint, and the nose joint stays inside it
-        t_cranium = max(skull - 0.9 * cr, 0.3 * skull)
-        depth = 0.25 - 0.2 * min(max((p.muzzle_ratio - 0.15) / 0.95, 0.0), 1.0)
-        up_stop = (1.1 - depth) * cr - mw
-        t_tip = float(np.linalg.norm(nose - head)) - 0.825 * mw
-        t_stop = min(skull, t_tip - 0.2 * mw)      # a short muzzle: a ball ending at the nose
+        # the muzzle: its top a stop depth below the cranium's front top ((0.25 + 0.85) cr), 0.15 cr for the
+        # longest muzzles (muzzle_ratio 1.1: sighthounds' "scarcely perceptible stop") to 0.45 cr for the
+        # shortest (0.15: brachycephalic), deeper where the nose joint would leave the muzzle (its centre at
+        # most 0.5 mw above the head axis); the top parallel to the axis (the up radius tapers 1 -> 0.8 mw);
+        # from the stop to 0.3 mw past the nose joint (the nose joint inside the nose leather, as in version 1)
+        depth = 0.15 + 0.30 * min(max((1.1 - p.muzzle_ratio) / 0.95, 0.0), 1.0)
+        up_stop = min((1.1 - depth) * cr - mw, 0.3 * mw)
+        up_tip = up_stop + 0.2 * mw
+        t_end = float(np.linalg.norm(nose - head)) + 0.3 * mw - 0.825 * mw   # end cap radius 0.825 mw
+        # the cranium ends where its round front (up radius 0.85 cr, cap radius 0.875 cr) comes down to the
+        # muzzle's top: there the profile has its crease, the stop. The smooth union rounds the crease and
+        # moves its curvature peak forward (measured: CFR 0.87-0.92 x muzzle_ratio on the mesocephalic
+        # presets when the capsules met at the stop), so they meet 6 % of the skull behind it
+        t_crease = 0.94 * skull
+        t_stop = min(t_crease, t_end - 0.2 * mw)   # a short muzzle: a ball reaching past the nose joint
+        if t_crease <= t_end:
+            f = (t_crease - t_stop) / max(t_end - t_stop, 1e-9)
+            h_muzzle = up_stop + f * (up_tip - up_stop) + (1.0 - 0.2 * f) * mw
+        else:
+            h_muzzle = up_tip + 0.8 * mw * np.sqrt(max(1.0 - ((t_crease - t_end) / (0.825 * mw)) ** 2, 0.0))
+        rise = min(max((h_muzzle - 0.25 * cr) / (0.85 * cr), 0.0), 1.0)
+        t_cranium = max(t_crease - 0.875 * cr * np.sqrt(1.0 - rise ** 2), 0.3 * skull)
         add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + t_cranium * axis + 0.25 * cr * up,
             [cr, cr], [0.9 * cr, 0.85 * cr])
-        add("head", head + t_stop * axis + up_stop * up, head + t_tip * axis + min(up_stop, 0.4 * mw) * up,
+        add("head", head + t_stop * axis + up_stop * up, head + t_end * axis + up_tip * up,
             [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
     else:
         add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + 0.75 * skull * axis + 0.25 * cr * up,
@@ -313,13 +326,29 @@ def _project(points: np.ndarray, prims: Primitives, iterations: int = 12, tol: f
     return points
 
 
-def transfer_template(prims: Primitives, tpl: Template | None = None) -> np.ndarray:
-    """The shared template's vertices placed on another dog's capsules: (V, 3)."""
+def _cap_radius(prims: Primitives, tc: np.ndarray) -> np.ndarray:
+    """(V, P) the round-cap radius (`primitive_fields`) at clipped axis positions tc (V, P)."""
+    r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
+    return r.mean(-1)
+
+
+def transfer_template(prims: Primitives, tpl: Template | None = None, anatomy: int = 1) -> np.ndarray:
+    """The shared template's vertices placed on another dog's capsules: (V, 3).
+
+    anatomy 1: a vertex's place along a capsule scales with the capsule's length, on its round caps too;
+    anatomy 2: on the caps it scales with the cap's radius (a short, thick capsule such as a brachycephalic
+    muzzle keeps its round front instead of the template's vertices bunching inside it)."""
     tpl = template() if tpl is None else tpl
     axis, length, side, up = _frames(prims)
     tc = np.clip(tpl.t, 0.0, 1.0)
     r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
-    cand = (prims.start[None] + (tpl.t * length)[..., None] * axis[None]
+    along = tpl.t * length
+    if check_anatomy(anatomy) == 2:
+        ref = reference_primitives()
+        _, ref_length, _, _ = _frames(ref)
+        beyond = (tpl.t - tc) * ref_length / _cap_radius(ref, tc)     # past the ends, in cap radii
+        along = tc * length + beyond * _cap_radius(prims, tc)
+    cand = (prims.start[None] + along[..., None] * axis[None]
             + (tpl.side * r[..., 0])[..., None] * side[None] + (tpl.up * r[..., 1])[..., None] * up[None])
     verts = np.einsum("vp,vpk->vk", tpl.assign, cand)
     return _project(verts, prims)

@@ -162,7 +162,7 @@ _PRESET_CHANGES_V2: dict[str, dict[str, float]] = {
     "boxer": {"body_length_ratio": 1.00, "muzzle_ratio": 0.50},
     "dalmatian": {"body_length_ratio": 1.08, "muzzle_ratio": 1.00},
     "poodle": {"body_length_ratio": 1.05, "muzzle_ratio": 0.90},
-    "rottweiler": {"body_length_ratio": 1.11, "leg_length_ratio": 0.52, "tail_carriage_deg": 0.0},
+    "rottweiler": {"body_length_ratio": 1.11, "tail_carriage_deg": 0.0},
     "great_dane": {"body_length_ratio": 1.02},
     "saint_bernard": {"leg_length_ratio": 0.55},
 }

@@ -30,8 +30,11 @@ def _dir(elev_deg: float, back: bool = False) -> np.ndarray:
 
 #: anatomy 2: the upper arm's share of the fore leg (scapula top to toe tip), Fischer & Lilje's 27 %
 HUMERUS_FRACTION = 0.27
-#: anatomy 2: tibia / forearm (Sammett: the leg is longer than the forearm; docs/anatomy.md G6: 1.1-1.3)
-TIBIA_OVER_FOREARM = 1.2
+#: anatomy 2: femur / scapula (Sammett: "of approximately equal lengths") and tibia / forearm (Sammett: the
+#: leg is longer than the forearm; docs/anatomy.md G6: 1.1-1.3), both near the short end: with the hip where
+#: version 1 has it, longer bones bend the stifle under 100 degrees
+FEMUR_OVER_SCAPULA = 0.92
+TIBIA_OVER_FOREARM = 1.12
 
 
 def _elbow_back_v2(y_scapula, y_arm, elbow_h, rest_len):
@@ -119,15 +122,13 @@ def neutral_joints(p: DogParams, anatomy: int = 1, trunk_length: float | None = 
         z_hip = -0.06 * L
         put(f"{side}Leg", s * 0.38 * hip_w, y_hip, z_hip)
         if v2:
-            # femur as long as the scapula, tibia TIBIA_OVER_FOREARM x the forearm, the hock at a third of the
-            # way from the carpus to the elbow (a labrador's 0.27 H), the stifle bent 130 deg (straight
-            # rear) .. 100 deg (angulated)
-            femur = float(np.linalg.norm(X[J[f"{side}Shoulder"]] - X[J[f"{side}Arm"]]))
+            # femur FEMUR_OVER_SCAPULA x the scapula, tibia TIBIA_OVER_FOREARM x the forearm, the hock (placed
+            # back as in version 1) at 35 % of the way from the carpus up to the elbow (a labrador's 0.27 H, and
+            # never above the elbow of a short-legged dog); the stifle where the two bones meet
+            femur = FEMUR_OVER_SCAPULA * float(np.linalg.norm(X[J[f"{side}Shoulder"]] - X[J[f"{side}Arm"]]))
             tibia = TIBIA_OVER_FOREARM * float(np.linalg.norm(X[J[f"{side}Forearm"]] - X[J[f"{side}Wrist"]]))
             y_hock = y_carpus + 0.35 * (elbow_h - y_carpus)
-            drop = y_hip - y_hock
-            reach = math.sqrt(femur ** 2 + tibia ** 2 - 2 * femur * tibia * math.cos(math.radians(130.0 - 30.0 * ang)))
-            z_hock = z_hip - math.sqrt(max(reach ** 2 - drop ** 2, 0.0))
+            z_hock = z_hip - (0.08 + 0.14 * ang) * H
             y_stifle, z_stifle = _stifle((y_hip, z_hip), (y_hock, z_hock), femur, tibia)
         else:
             y_hock = 0.27 * H * (0.8 + 0.4 * p.leg_length_ratio)
@@ -141,10 +142,10 @@ def neutral_joints(p: DogParams, anatomy: int = 1, trunk_length: float | None = 
     # neck: four vertebrae-like joints on a gentle curve, ending at the skull base
     neck_len = p.neck_length_ratio * H
     if v2:
-        # the neck leaves the back just in front of the withers: its base half a neck diameter below the
-        # topline (mesh.py's trunk top), so the crest flows out of the back at the neck's angle
+        # the neck leaves the back just in front of the withers: its base a quarter of the neck's diameter
+        # below the topline (mesh.py's trunk top), so the crest rises out of the back at the neck's angle
         y_top = y_spine + 0.1 * chest_depth - 0.02 * H
-        base = np.array([0.0, y_top - 0.5 * p.neck_thickness_ratio * H, X[J["lShoulder"], 2] + 0.05 * H])
+        base = np.array([0.0, y_top - 0.25 * p.neck_thickness_ratio * H, X[J["lShoulder"], 2] + 0.05 * H])
     else:
         base = X[J["spine02"]] + np.array([0.0, 0.06 * H, 0.06 * H])
     X[J["neck01"]] = base
