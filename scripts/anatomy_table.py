@@ -6,6 +6,7 @@ out-of-reference flags and the random-dog distribution, and draws the side + fro
 
     .venv/bin/python scripts/anatomy_table.py                 # table + flags to stdout
     .venv/bin/python scripts/anatomy_table.py --random 50 --gallery docs/gallery_side_front.png
+    .venv/bin/python scripts/anatomy_table.py --anatomy 2 --gallery docs/gallery_side_front_v2.png   # revised
 
 The measuring functions (`measure`, `head_landmarks`, ...) are importable (tests/body/test_anatomy.py).
 Definitions (metres; body frame x left, y up, z forward, ground y = 0), all on the standing mesh and
@@ -442,7 +443,7 @@ def _save_small_png(fig, path: Path, dpi: int) -> None:
     Image.open(buf).convert("RGB").quantize(256).save(path, optimize=True)
 
 
-def gallery(dogs: list[Dog], rows: list[dict], path: Path, per_row: int = 4) -> None:
+def gallery(dogs: list[Dog], rows: list[dict], path: Path, per_row: int = 4, anatomy: int = 1) -> None:
     """Every dog from the side (facing right) and from the front, each at its own scale, with dashed
     lines at the withers (grey), the elbow (blue) and the brisket (red) so proportions can be read off."""
     import matplotlib
@@ -471,7 +472,8 @@ def gallery(dogs: list[Dog], rows: list[dict], path: Path, per_row: int = 4) -> 
         ax.set_title(f"{dog.name.replace('_', ' ')} {H:.2f} m: L/H {m['body_len_ratio']:.2f}, chest/H "
                      f"{m['chest_depth_ratio']:.2f}, neck {m['neck_angle_deg']:.0f}°, CFR {m['cfr']:.2f}",
                      fontsize=8)
-    fig.suptitle("rgbddog presets in the neutral stance, side and front, each at its own scale "
+    version = "" if anatomy == 1 else f" (anatomy version {anatomy})"
+    fig.suptitle(f"rgbddog presets{version} in the neutral stance, side and front, each at its own scale "
                  "(dashed: withers grey, elbow blue, brisket red)", fontsize=10)
     fig.tight_layout()
     _save_small_png(fig, path, dpi=72)
@@ -547,7 +549,7 @@ def main(argv=None) -> int:
             print("\nPresets for comparison:\n")
             print(distribution(rows))
     if args.gallery:
-        gallery(dogs, rows, args.gallery)
+        gallery(dogs, rows, args.gallery, anatomy=a)
     if args.heads:
         heads_figure(dogs, args.heads)
     print(f"\n({len(dogs) + len(rand)} dogs, {time.time() - t0:.0f} s)", file=sys.stderr)
