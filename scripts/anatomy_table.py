@@ -40,6 +40,9 @@ joints of the built dog; "section" = the mesh's cross-section with the midline p
   metacarpus (lWrist->lHand), digits (lHand->lFinger), each as a fraction of their sum (scapula top
   to toe tip, as Fischer & Lilje's foreleg length).
 - hind limb: femur (lLeg->lLowerLeg), tibia (lLowerLeg->lAnkle), metatarsus (lAnkle->lFoot), digits.
+- hind stance (`hind_stance`): metatarsus from the vertical (degrees, + = paw in front of the hock), stifle
+  angle (femur to tibia) and hock angle (tibia to metatarsus), and the paw (midpoint of lFoot, lToe), toe
+  tip and hock behind the point of buttock (the body length's), / H (+ = behind).
 - tail: root angle (tailBase->tail1 above the horizontal, negative = down), mean angle (tailBase ->
   tailEnd), tail length (sum of the tail bones) / H; tail class from the angles (`tail_class`).
 """
@@ -198,6 +201,27 @@ def withers_back(dog: Dog, H: float, section: np.ndarray | None = None) -> float
     return measure_withers_back(sagittal_section(dog) if section is None else section, dog.neutral_joints, H)
 
 
+def _angle_at(X, a, b, c) -> float:
+    """Angle at joint b between the bones to joints a and c, degrees."""
+    u, v = X[J[a]] - X[J[b]], X[J[c]] - X[J[b]]
+    return math.degrees(math.acos(float(np.dot(u, v) / (np.linalg.norm(u) * np.linalg.norm(v)))))
+
+
+def hind_stance(X: np.ndarray, z_buttock: float, H: float) -> dict:
+    """The standing hind leg (left): metatarsus (lAnkle -> lFoot) from the vertical, degrees (positive: the
+    paw in front of the hock); stifle angle (femur to tibia at lLowerLeg) and hock angle (tibia to metatarsus
+    at lAnkle), degrees; the paw (midpoint of lFoot and lToe), the toe tip (lToe) and the hock (lAnkle)
+    behind the point of buttock (the mesh's, `body_length`), / H (positive: behind)."""
+    met = X[J["lFoot"]] - X[J["lAnkle"]]
+    paw_z = 0.5 * (X[J["lFoot"], 2] + X[J["lToe"], 2])
+    return {"hind_metatarsus_deg": math.degrees(math.atan2(met[2], -met[1])),
+            "stifle_deg": _angle_at(X, "lLeg", "lLowerLeg", "lAnkle"),
+            "hock_deg": _angle_at(X, "lLowerLeg", "lAnkle", "lFoot"),
+            "paw_behind_buttock": (z_buttock - paw_z) / H,
+            "toe_behind_buttock": (z_buttock - X[J["lToe"], 2]) / H,
+            "hock_behind_buttock": (z_buttock - X[J["lAnkle"], 2]) / H}
+
+
 def measure(dog: Dog) -> dict:
     """Every measurement of the module doc for one built dog. Ratios are to the withers height as the
     standards measure it (`withers_back`); withers_gen_m is the generator's own (`measure_withers_height`)."""
@@ -205,7 +229,7 @@ def measure(dog: Dog) -> dict:
     S = sagittal_section(dog)
     Hg = measure_withers_height(V, X)
     H = withers_back(dog, Hg, S)
-    bl, _, _ = body_length(dog, H)
+    bl, _, z_buttock = body_length(dog, H)
     chest = H - brisket_height(dog)
     elbow = float(X[J["lForearm"], 1])
     o, axis, up, Lnose = head_frame(dog)
@@ -248,6 +272,7 @@ def measure(dog: Dog) -> dict:
         "scapula_deg": -_elev(X[J["lArm"]] - X[J["lShoulder"]]),
         "femur_over_scapula": hind["femur"] / fore["scapula"],
         "tibia_over_forearm": hind["tibia"] / fore["forearm"],
+        **hind_stance(X, z_buttock, H),
         "tail_root_deg": _elev(X[J["tail1"]] - X[J["tailBase"]]),
         "tail_mean_deg": _elev(X[J["tailEnd"]] - X[J["tailBase"]]),
         "tail_len_ratio": tail_len / H,
@@ -343,7 +368,9 @@ COLUMNS = [("withers_m", "withers m", 2), ("gen_over_back", "H_gen/H", 2), ("bod
            ("head_len_ratio", "head/H", 2), ("cfr", "muzzle/skull", 2), ("stop_crease", "stop crease", 1), ("stop_step", "stop step", 2), ("ci_cranial", "CI cran", 0),
            ("ci_head", "CI head", 0), ("scapula_deg", "scap °", 0), ("fore_scapula", "scap", 2), ("fore_humerus", "hum", 2),
            ("fore_forearm", "fore", 2), ("fore_metacarpus", "metac", 2), ("hind_femur", "femur", 2),
-           ("hind_tibia", "tibia", 2), ("hind_metatarsus", "metat", 2), ("tail_root_deg", "tail root °", 0),
+           ("hind_tibia", "tibia", 2), ("hind_metatarsus", "metat", 2), ("hind_metatarsus_deg", "metat °", 0),
+           ("stifle_deg", "stifle °", 0), ("hock_deg", "hock °", 0), ("paw_behind_buttock", "paw behind/H", 2),
+           ("hock_behind_buttock", "hock behind/H", 2), ("tail_root_deg", "tail root °", 0),
            ("tail_len_ratio", "tail/H", 2)]
 
 

@@ -127,3 +127,21 @@ def test_every_random_version_2_dog_has_a_muzzle(anatomy):
         lm = anatomy.head_landmarks(SimpleNamespace(neutral_joints=X), (t, h))
         cfr = (lm["tip"] - lm["stop"]) / lm["stop"]
         assert cfr > 0.1 and lm["crease"] > anatomy.NO_STOP_CREASE, (seed, cfr, lm["crease"])
+
+
+@pytest.mark.parametrize("name", ("whippet", "labrador", "german_shepherd", "rottweiler", "dachshund"))
+def test_version_2_hind_legs_stand(anatomy, name):
+    """The standing hind leg (docs/anatomy.md, "Hind legs"): metatarsus near vertical ("hock to heel
+    perpendicular to the ground"), the stifle bent 100-140 degrees on the long-legged presets (ours: no numeric
+    source), the paw under or just behind the point of buttock and the hock not far behind it; G6's bone
+    ratios kept."""
+    p = preset(name, 2)
+    m = anatomy.measure(make_dog(p, anatomy=2))
+    assert abs(m["hind_metatarsus_deg"]) <= 12, m["hind_metatarsus_deg"]
+    if p.leg_length_ratio > 0.4:
+        assert 100 <= m["stifle_deg"] <= 140, m["stifle_deg"]
+        assert 0.9 <= m["femur_over_scapula"] <= 1.1 and 1.1 <= m["tibia_over_forearm"] <= 1.3
+    else:
+        assert m["stifle_deg"] < 175                     # short legs: at least not stretched past the bones
+    assert -0.05 <= m["paw_behind_buttock"] <= 0.15, m["paw_behind_buttock"]
+    assert m["hock_behind_buttock"] <= 0.20, m["hock_behind_buttock"]
