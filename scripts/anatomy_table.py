@@ -6,6 +6,7 @@ out-of-reference flags and the random-dog distribution, and draws the side + fro
 
     .venv/bin/python scripts/anatomy_table.py                 # table + flags to stdout
     .venv/bin/python scripts/anatomy_table.py --random 50 --gallery docs/gallery_side_front.png
+    .venv/bin/python scripts/anatomy_table.py --anatomy 2 --gallery docs/gallery_side_front_v2.png   # revised
 
 The measuring functions (`measure`, `head_landmarks`, ...) are importable (tests/body/test_anatomy.py).
 Definitions (metres; body frame x left, y up, z forward, ground y = 0), all on the standing mesh and
@@ -39,6 +40,9 @@ joints of the built dog; "section" = the mesh's cross-section with the midline p
   metacarpus (lWrist->lHand), digits (lHand->lFinger), each as a fraction of their sum (scapula top
   to toe tip, as Fischer & Lilje's foreleg length).
 - hind limb: femur (lLeg->lLowerLeg), tibia (lLowerLeg->lAnkle), metatarsus (lAnkle->lFoot), digits.
+- hind stance (`hind_stance`): metatarsus from the vertical (degrees, + = paw in front of the hock), stifle
+  angle (femur to tibia) and hock angle (tibia to metatarsus), and the paw (midpoint of lFoot, lToe), toe
+  tip and hock behind the point of buttock (the body length's), / H (+ = behind).
 - tail: root angle (tailBase->tail1 above the horizontal, negative = down), mean angle (tailBase ->
   tailEnd), tail length (sum of the tail bones) / H; tail class from the angles (`tail_class`).
 """
@@ -56,12 +60,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from rgbddog.body.dog import Dog, make_dog, measure_withers_height  # noqa: E402
+from rgbddog.body.dog import (Dog, make_dog, measure_body_length, measure_withers_back,  # noqa: E402
+                              measure_withers_height, midline_section, section_top)
 from rgbddog.body.params import PRESET_NAMES, preset, random_params  # noqa: E402
 from rgbddog.body.skeleton import JOINT_INDEX as J  # noqa: E402
 
-FRONT_TRUNK = ("spine01", "spine02", "lShoulder", "rShoulder", "lArm", "rArm")
-REAR_TRUNK = ("root", "spine01", "lLeg", "rLeg")
 HEAD = ("head",)
 
 
@@ -85,13 +88,9 @@ def _len(X, a, b) -> float:
 
 
 def body_length(dog: Dog, H: float) -> tuple[float, float, float]:
-    """(length, z of the point of shoulder, z of the point of buttock), mesh, metres (module doc)."""
-    V, X = dog.neutral_vertices, dog.neutral_joints
-    y_sh, y_hip = X[J["lArm"], 1], X[J["lLeg"], 1]
-    front = _mask(dog, FRONT_TRUNK) & (np.abs(V[:, 1] - y_sh) < 0.05 * H)
-    rear = _mask(dog, REAR_TRUNK) & (np.abs(V[:, 1] - y_hip) < 0.05 * H)
-    z_f, z_r = float(V[front, 2].max()), float(V[rear, 2].min())
-    return z_f - z_r, z_f, z_r
+    """(length, z of the point of shoulder, z of the point of buttock), mesh, metres (module doc;
+    `measure_body_length`, which anatomy 2's make_dog corrects the trunk with)."""
+    return measure_body_length(dog.neutral_vertices, dog.weights, dog.neutral_joints, H)
 
 
 def brisket_height(dog: Dog) -> float:
@@ -115,11 +114,7 @@ def head_frame(dog: Dog):
 def sagittal_section(dog: Dog, per_segment: int = 8) -> np.ndarray:
     """(N, 3) points of the standing mesh's cross-section with the midline plane x = 0 (the polyline
     of triangle edges crossing the plane, each segment sampled at `per_segment` points)."""
-    import trimesh
-    mesh = trimesh.Trimesh(dog.neutral_vertices, dog.faces, process=False)
-    seg = trimesh.intersections.mesh_plane(mesh, [1.0, 0.0, 0.0], [0.0, 0.0, 0.0])
-    s = np.linspace(0.0, 1.0, per_segment)[:, None, None]
-    return (seg[None, :, 0] * (1 - s) + seg[None, :, 1] * s).reshape(-1, 3)
+    return midline_section(dog.neutral_vertices, dog.faces, per_segment)
 
 
 def head_profile(dog: Dog, samples: int = 130, section: np.ndarray | None = None):
@@ -184,9 +179,7 @@ def surface_top(dog: Dog, z: float, y_lo: float, y_hi: float, section: np.ndarra
     """Height of the top of the standing mesh in the midline plane at forward position z (its sagittal
     section, between y_lo and y_hi), metres; NaN if the section has no point there."""
     P = sagittal_section(dog) if section is None else section
-    span = np.ptp(dog.neutral_joints[:, 2])
-    sel = (np.abs(P[:, 2] - z) < 0.004 * span) & (P[:, 1] > y_lo) & (P[:, 1] < y_hi)
-    return float(P[sel, 1].max()) if sel.any() else float("nan")
+    return section_top(P, z, y_lo, y_hi, 0.004 * np.ptp(dog.neutral_joints[:, 2]))
 
 
 def neck_crest_angle(dog: Dog, H: float, section: np.ndarray | None = None) -> float:
@@ -203,10 +196,30 @@ def neck_crest_angle(dog: Dog, H: float, section: np.ndarray | None = None) -> f
 
 def withers_back(dog: Dog, H: float, section: np.ndarray | None = None) -> float:
     """Withers height as a breed standard measures it: the topline immediately behind the shoulder
-    blades (10 % of H behind the scapula tops, joints l/rShoulder), on the mesh's midline section."""
-    X = dog.neutral_joints
-    z = X[[J["lShoulder"], J["rShoulder"]], 2].mean() - 0.10 * H
-    return surface_top(dog, z, 0.3 * H, 1.6 * H, section)
+    blades (10 % of H behind the scapula tops, joints l/rShoulder), on the mesh's midline section
+    (`measure_withers_back`, which anatomy 2's make_dog scales the dog by)."""
+    return measure_withers_back(sagittal_section(dog) if section is None else section, dog.neutral_joints, H)
+
+
+def _angle_at(X, a, b, c) -> float:
+    """Angle at joint b between the bones to joints a and c, degrees."""
+    u, v = X[J[a]] - X[J[b]], X[J[c]] - X[J[b]]
+    return math.degrees(math.acos(float(np.dot(u, v) / (np.linalg.norm(u) * np.linalg.norm(v)))))
+
+
+def hind_stance(X: np.ndarray, z_buttock: float, H: float) -> dict:
+    """The standing hind leg (left): metatarsus (lAnkle -> lFoot) from the vertical, degrees (positive: the
+    paw in front of the hock); stifle angle (femur to tibia at lLowerLeg) and hock angle (tibia to metatarsus
+    at lAnkle), degrees; the paw (midpoint of lFoot and lToe), the toe tip (lToe) and the hock (lAnkle)
+    behind the point of buttock (the mesh's, `body_length`), / H (positive: behind)."""
+    met = X[J["lFoot"]] - X[J["lAnkle"]]
+    paw_z = 0.5 * (X[J["lFoot"], 2] + X[J["lToe"], 2])
+    return {"hind_metatarsus_deg": math.degrees(math.atan2(met[2], -met[1])),
+            "stifle_deg": _angle_at(X, "lLeg", "lLowerLeg", "lAnkle"),
+            "hock_deg": _angle_at(X, "lLowerLeg", "lAnkle", "lFoot"),
+            "paw_behind_buttock": (z_buttock - paw_z) / H,
+            "toe_behind_buttock": (z_buttock - X[J["lToe"], 2]) / H,
+            "hock_behind_buttock": (z_buttock - X[J["lAnkle"], 2]) / H}
 
 
 def measure(dog: Dog) -> dict:
@@ -216,7 +229,7 @@ def measure(dog: Dog) -> dict:
     S = sagittal_section(dog)
     Hg = measure_withers_height(V, X)
     H = withers_back(dog, Hg, S)
-    bl, _, _ = body_length(dog, H)
+    bl, _, z_buttock = body_length(dog, H)
     chest = H - brisket_height(dog)
     elbow = float(X[J["lForearm"], 1])
     o, axis, up, Lnose = head_frame(dog)
@@ -259,6 +272,7 @@ def measure(dog: Dog) -> dict:
         "scapula_deg": -_elev(X[J["lArm"]] - X[J["lShoulder"]]),
         "femur_over_scapula": hind["femur"] / fore["scapula"],
         "tibia_over_forearm": hind["tibia"] / fore["forearm"],
+        **hind_stance(X, z_buttock, H),
         "tail_root_deg": _elev(X[J["tail1"]] - X[J["tailBase"]]),
         "tail_mean_deg": _elev(X[J["tailEnd"]] - X[J["tailBase"]]),
         "tail_len_ratio": tail_len / H,
@@ -354,7 +368,9 @@ COLUMNS = [("withers_m", "withers m", 2), ("gen_over_back", "H_gen/H", 2), ("bod
            ("head_len_ratio", "head/H", 2), ("cfr", "muzzle/skull", 2), ("stop_crease", "stop crease", 1), ("stop_step", "stop step", 2), ("ci_cranial", "CI cran", 0),
            ("ci_head", "CI head", 0), ("scapula_deg", "scap °", 0), ("fore_scapula", "scap", 2), ("fore_humerus", "hum", 2),
            ("fore_forearm", "fore", 2), ("fore_metacarpus", "metac", 2), ("hind_femur", "femur", 2),
-           ("hind_tibia", "tibia", 2), ("hind_metatarsus", "metat", 2), ("tail_root_deg", "tail root °", 0),
+           ("hind_tibia", "tibia", 2), ("hind_metatarsus", "metat", 2), ("hind_metatarsus_deg", "metat °", 0),
+           ("stifle_deg", "stifle °", 0), ("hock_deg", "hock °", 0), ("paw_behind_buttock", "paw behind/H", 2),
+           ("hock_behind_buttock", "hock behind/H", 2), ("tail_root_deg", "tail root °", 0),
            ("tail_len_ratio", "tail/H", 2)]
 
 
@@ -454,7 +470,7 @@ def _save_small_png(fig, path: Path, dpi: int) -> None:
     Image.open(buf).convert("RGB").quantize(256).save(path, optimize=True)
 
 
-def gallery(dogs: list[Dog], rows: list[dict], path: Path, per_row: int = 4) -> None:
+def gallery(dogs: list[Dog], rows: list[dict], path: Path, per_row: int = 4, anatomy: int = 1) -> None:
     """Every dog from the side (facing right) and from the front, each at its own scale, with dashed
     lines at the withers (grey), the elbow (blue) and the brisket (red) so proportions can be read off."""
     import matplotlib
@@ -483,7 +499,8 @@ def gallery(dogs: list[Dog], rows: list[dict], path: Path, per_row: int = 4) -> 
         ax.set_title(f"{dog.name.replace('_', ' ')} {H:.2f} m: L/H {m['body_len_ratio']:.2f}, chest/H "
                      f"{m['chest_depth_ratio']:.2f}, neck {m['neck_angle_deg']:.0f}°, CFR {m['cfr']:.2f}",
                      fontsize=8)
-    fig.suptitle("rgbddog presets in the neutral stance, side and front, each at its own scale "
+    version = "" if anatomy == 1 else f" (anatomy version {anatomy})"
+    fig.suptitle(f"rgbddog presets{version} in the neutral stance, side and front, each at its own scale "
                  "(dashed: withers grey, elbow blue, brisket red)", fontsize=10)
     fig.tight_layout()
     _save_small_png(fig, path, dpi=72)
@@ -533,11 +550,14 @@ def main(argv=None) -> int:
     ap.add_argument("--heads", type=Path, default=None, help="PNG of every preset's head with the stop")
     ap.add_argument("--json", type=Path, default=None, help="write every measurement as JSON")
     ap.add_argument("--presets", default=",".join(PRESET_NAMES), help="comma-separated presets")
+    ap.add_argument("--anatomy", type=int, choices=(1, 2), default=1,
+                    help="generator version: 1 the training data's dogs, 2 the revised one (docs/anatomy.md)")
     args = ap.parse_args(argv)
     t0 = time.time()
-    dogs = [make_dog(preset(n)) for n in args.presets.split(",") if n]
+    a = args.anatomy
+    dogs = [make_dog(preset(n, a), anatomy=a) for n in args.presets.split(",") if n]
     rows = [measure(d) for d in dogs]
-    rand = [measure(make_dog(random_params(s))) for s in range(args.random)]
+    rand = [measure(make_dog(random_params(s, anatomy=a), anatomy=a)) for s in range(args.random)]
     if args.json:
         args.json.write_text(json.dumps({"presets": rows, "random": rand}, indent=1))
     if rows:
@@ -556,7 +576,7 @@ def main(argv=None) -> int:
             print("\nPresets for comparison:\n")
             print(distribution(rows))
     if args.gallery:
-        gallery(dogs, rows, args.gallery)
+        gallery(dogs, rows, args.gallery, anatomy=a)
     if args.heads:
         heads_figure(dogs, args.heads)
     print(f"\n({len(dogs) + len(rand)} dogs, {time.time() - t0:.0f} s)", file=sys.stderr)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..shipped import TEMPLATE_MESH, asset_path
-from .params import DogParams
+from .params import DogParams, check_anatomy
 from .skeleton import JOINT_INDEX as J, NUM_JOINTS
 from .stance import neutral_joints
 
@@ -40,15 +40,19 @@ class Primitives:
     blend: float               # smooth-union radius, metres
 
 
-def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: float = 0.1) -> Primitives:
+def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: float = 0.1, anatomy: int = 1,
+                    trunk_length: float | None = None) -> Primitives:
     """Capsules of a dog in its neutral stance; the list is the same for every dog.
 
     ear_thickness: ear flap half-thickness / ear length (the template uses fat
     ears so that marching cubes resolves them; real dogs get thin ones).
+    anatomy: 1 or 2 (docs/anatomy.md: the first neck capsule along the neck, cranium ending at the stop,
+    muzzle from the stop to the nose joint). trunk_length: as `stance.neutral_joints`, metres.
     """
-    X = neutral_joints(p) if X is None else X
+    v2 = check_anatomy(anatomy) == 2
+    X = neutral_joints(p, anatomy, trunk_length) if X is None else X
     H = p.withers_height
-    L = p.body_length_ratio * H
+    L = p.body_length_ratio * H if trunk_length is None else trunk_length
     elbow_h = p.leg_length_ratio * H
     chest_depth = H - elbow_h
     chest_w = p.chest_width_ratio * H
@@ -83,7 +87,9 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     chain = ("spine02", "neck01", "neck02", "neck03", "neck04", "head")
     for k in range(5):
         a, b = X[J[chain[k]]], X[J[chain[k + 1]]]
-        if k == 0:
+        if k == 0 and v2:
+            a = b - 0.5 * (X[J["neck02"]] - b)     # in line with the neck, not rising steeply out of the chest
+        elif k == 0:
             a = a + np.array([0, -0.1 * chest_depth, 0.02 * L])
         r0 = neck_r * (1.15 - 0.08 * k) * np.sqrt(bulk)
         r1 = neck_r * (1.15 - 0.08 * (k + 1)) * np.sqrt(bulk)
@@ -97,11 +103,39 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     up = np.cross(axis, x_ref)
     up /= np.linalg.norm(up)
     cr = 0.6 * head_w
-    add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + 0.75 * skull * axis + 0.25 * cr * up,
-        [cr, cr], [0.9 * cr, 0.85 * cr])
     mw = 0.55 * p.muzzle_width_ratio * head_w
-    add("head", head + 0.8 * skull * axis - 0.05 * cr * up, nose - 0.5 * mw * axis,
-        [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
+    if v2:
+        # the muzzle: its top a stop depth below the cranium's front top ((0.25 + 0.85) cr), 0.15 cr for the
+        # longest muzzles (muzzle_ratio 1.1: sighthounds' "scarcely perceptible stop") to 0.45 cr for the
+        # shortest (0.15: brachycephalic), deeper where the nose joint would leave the muzzle (its centre at
+        # most 0.5 mw above the head axis); the top parallel to the axis (the up radius tapers 1 -> 0.8 mw);
+        # from the stop to 0.3 mw past the nose joint (the nose joint inside the nose leather, as in version 1)
+        depth = 0.15 + 0.30 * min(max((1.1 - p.muzzle_ratio) / 0.95, 0.0), 1.0)
+        up_stop = min((1.1 - depth) * cr - mw, 0.3 * mw)
+        up_tip = up_stop + 0.2 * mw
+        t_end = float(np.linalg.norm(nose - head)) + 0.3 * mw - 0.825 * mw   # end cap radius 0.825 mw
+        # the cranium ends where its round front (up radius 0.85 cr, cap radius 0.875 cr) comes down to the
+        # muzzle's top: there the profile has its crease, the stop. The smooth union rounds the crease and
+        # moves its curvature peak forward (measured: CFR 0.87-0.92 x muzzle_ratio on the mesocephalic
+        # presets when the capsules met at the stop), so they meet 6 % of the skull behind it
+        t_crease = 0.94 * skull
+        t_stop = min(t_crease, t_end - 0.2 * mw)   # a short muzzle: a ball reaching past the nose joint
+        if t_crease <= t_end:
+            f = (t_crease - t_stop) / max(t_end - t_stop, 1e-9)
+            h_muzzle = up_stop + f * (up_tip - up_stop) + (1.0 - 0.2 * f) * mw
+        else:
+            h_muzzle = up_tip + 0.8 * mw * np.sqrt(max(1.0 - ((t_crease - t_end) / (0.825 * mw)) ** 2, 0.0))
+        rise = min(max((h_muzzle - 0.25 * cr) / (0.85 * cr), 0.0), 1.0)
+        t_cranium = max(t_crease - 0.875 * cr * np.sqrt(1.0 - rise ** 2), 0.3 * skull)
+        add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + t_cranium * axis + 0.25 * cr * up,
+            [cr, cr], [0.9 * cr, 0.85 * cr])
+        add("head", head + t_stop * axis + up_stop * up, head + t_end * axis + up_tip * up,
+            [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
+    else:
+        add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + 0.75 * skull * axis + 0.25 * cr * up,
+            [cr, cr], [0.9 * cr, 0.85 * cr])
+        add("head", head + 0.8 * skull * axis - 0.05 * cr * up, nose - 0.5 * mw * axis,
+            [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
 
     # ears: thin flaps
     for s in ("l", "r"):
@@ -292,13 +326,29 @@ def _project(points: np.ndarray, prims: Primitives, iterations: int = 12, tol: f
     return points
 
 
-def transfer_template(prims: Primitives, tpl: Template | None = None) -> np.ndarray:
-    """The shared template's vertices placed on another dog's capsules: (V, 3)."""
+def _cap_radius(prims: Primitives, tc: np.ndarray) -> np.ndarray:
+    """(V, P) the round-cap radius (`primitive_fields`) at clipped axis positions tc (V, P)."""
+    r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
+    return r.mean(-1)
+
+
+def transfer_template(prims: Primitives, tpl: Template | None = None, anatomy: int = 1) -> np.ndarray:
+    """The shared template's vertices placed on another dog's capsules: (V, 3).
+
+    anatomy 1: a vertex's place along a capsule scales with the capsule's length, on its round caps too;
+    anatomy 2: on the caps it scales with the cap's radius (a short, thick capsule such as a brachycephalic
+    muzzle keeps its round front instead of the template's vertices bunching inside it)."""
     tpl = template() if tpl is None else tpl
     axis, length, side, up = _frames(prims)
     tc = np.clip(tpl.t, 0.0, 1.0)
     r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
-    cand = (prims.start[None] + (tpl.t * length)[..., None] * axis[None]
+    along = tpl.t * length
+    if check_anatomy(anatomy) == 2:
+        ref = reference_primitives()
+        _, ref_length, _, _ = _frames(ref)
+        beyond = (tpl.t - tc) * ref_length / _cap_radius(ref, tc)     # past the ends, in cap radii
+        along = tc * length + beyond * _cap_radius(prims, tc)
+    cand = (prims.start[None] + along[..., None] * axis[None]
             + (tpl.side * r[..., 0])[..., None] * side[None] + (tpl.up * r[..., 1])[..., None] * up[None])
     verts = np.einsum("vp,vpk->vk", tpl.assign, cand)
     return _project(verts, prims)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .params import DogParams
+from .params import DogParams, check_anatomy
 from .rotations import align_vectors, matrix_to_quat
 from .skeleton import JOINT_INDEX as J, NUM_JOINTS, PARENTS
 
@@ -28,10 +28,117 @@ def _dir(elev_deg: float, back: bool = False) -> np.ndarray:
     return np.array([0.0, math.sin(e), -math.cos(e) if back else math.cos(e)])
 
 
-def neutral_joints(p: DogParams) -> np.ndarray:
-    """(43, 3) joint positions of the standing dog, metres, body frame."""
+#: anatomy 2: the upper arm's share of the fore leg (scapula top to toe tip), Fischer & Lilje's 27 %
+HUMERUS_FRACTION = 0.27
+#: anatomy 2: femur / scapula (Sammett: "of approximately equal lengths") and tibia / forearm (Sammett: the
+#: leg is longer than the forearm; docs/anatomy.md G6: 1.1-1.3), both near the short end: with the hip where
+#: version 1 has it, longer bones bend the stifle under 100 degrees
+FEMUR_OVER_SCAPULA = 0.92
+TIBIA_OVER_FOREARM = 1.12
+
+
+def _elbow_back_v2(y_scapula, y_arm, elbow_h, rest_len):
+    """Anatomy 2 fore leg: how far the elbow, and the scapula top above it, lie behind the shoulder joint,
+    metres. The humerus (shoulder joint at y_arm down to the elbow) is HUMERUS_FRACTION of the fore leg
+    (scapula + humerus + rest_len: forearm, metacarpus, digits); the scapula's length grows with the
+    return it lies back by, so this is a fixed point (a contraction: 30 steps reach 1e-12)."""
+    hum_drop, scap_drop = y_arm - elbow_h, y_scapula - y_arm
+    back = 0.0
+    for _ in range(30):
+        humerus = HUMERUS_FRACTION / (1.0 - HUMERUS_FRACTION) * (math.hypot(scap_drop, back) + rest_len)
+        back = math.sqrt(max(humerus ** 2 - hum_drop ** 2, 0.0))
+    return back
+
+
+def _stifle(hip, hock, femur, tibia):
+    """The stifle (y, z) in the sagittal plane: femur from the hip and tibia from the hock, in front of the
+    hip-hock line (the intersection of the two circles; the femur stretched along the line if they miss)."""
+    hip, hock = np.asarray(hip, float), np.asarray(hock, float)
+    d_vec = hock - hip
+    d = float(np.linalg.norm(d_vec))
+    u = d_vec / d
+    a = (femur ** 2 - tibia ** 2 + d ** 2) / (2 * d)
+    h = math.sqrt(max(femur ** 2 - a ** 2, 0.0))
+    normal = np.array([u[1], -u[0]])            # (y, z): perpendicular to the line, pointing forward
+    if normal[1] < 0:
+        normal = -normal
+    return hip + a * u + h * normal
+
+
+#: anatomy 2 hind leg in the standing dog (docs/anatomy.md, "Hind legs"): the stifle angle (femur to tibia) the
+#: two-bone solve aims at, degrees, at rear_angulation 0 and 1 (linear); the metatarsus's lean from the
+#: vertical (the hock behind the paw, "hock to heel perpendicular to the ground"); the toe tip's place behind
+#: the point of buttock, H per unit of rear_angulation ("a plumb line dropped from the rear projection of the
+#: hip should fall to the ground just at the front of the toes")
+STIFLE_DEG = (135.0, 100.0)
+METATARSUS_LEAN_DEG = 5.0
+TOE_BEHIND_BUTTOCK = 0.02
+
+
+def _buttock_v2(p: DogParams, L: float, z_hip: float, y_hip: float, H: float, elbow_h: float) -> float:
+    """Anatomy 2: the point of buttock (z, metres) that mesh.body_primitives will give, estimated in the stance:
+    the rear of the hindquarters capsule (from -0.07 L, its round cap) or of the thigh's (from the hip),
+    whichever is further back (the formulas of mesh.body_primitives' trunk and thigh capsules)."""
+    chest_depth = H - elbow_h
+    half_w = 0.5 * p.chest_width_ratio * H * p.bulk
+    chest_rw = 0.5 * chest_depth * (0.9 + 0.1 * p.bulk)
+    top = H - 0.02 * H                                      # spine top (y_spine + 0.1 chest depth - 0.02 H)
+    belly_bottom = (top - 2 * chest_rw) + p.belly_tuck * 0.55 * chest_depth + 0.1 * chest_depth
+    croup_rw = max(0.5 * (top - belly_bottom), 0.28 * chest_depth * p.bulk)
+    z_croup = -0.07 * L - 0.5 * (0.85 * half_w + 0.9 * croup_rw)
+    leg_r = 0.5 * p.leg_thickness_ratio * H
+    thigh_r = min(2.1 * leg_r * (0.8 + 0.2 * p.bulk), 0.25 * chest_depth)
+    return min(z_croup, z_hip - 1.3 * thigh_r)
+
+
+def _hind_leg_v2(hip, femur, tibia, z_rear, paw_h, paw_len, met_height, elbow_h, H, ang):
+    """Anatomy 2 hind leg, standing: ((y, z) stifle, (y, z) hock, z of the metatarsophalangeal joint), metres.
+
+    The toe tip goes TOE_BEHIND_BUTTOCK x rear_angulation x H behind the point of buttock z_rear, the
+    metatarsus leans METATARSUS_LEAN_DEG from the vertical; its length (the hock's height) is what puts the
+    hock at the distance from the hip that gives the stifle its STIFLE_DEG angle, at least 0.5 x the
+    default (met_height: the hock height G6 gave, 35 % of the way from the carpus to the elbow) and the
+    hock below 0.85 x the elbow (or at the default); where a limit binds, the paw moves (at most 0.12 H back or
+    0.15 H forward) to reach the angle, and forward as far as needed for the bones to reach the hock. The stifle is the two-bone solution from the hip to the hock, bending forward."""
+    y_hip, z_hip = hip
+    theta = math.radians(STIFLE_DEG[0] + (STIFLE_DEG[1] - STIFLE_DEG[0]) * ang)
+    d = math.sqrt(femur ** 2 + tibia ** 2 - 2 * femur * tibia * math.cos(theta))   # hip to hock
+    lean = math.radians(METATARSUS_LEAN_DEG)
+    z_foot0 = z_rear - TOE_BEHIND_BUTTOCK * ang * H - 0.75 * paw_len
+    m0 = (met_height - paw_h) / math.cos(lean)
+    m_lo, m_hi = 0.5 * m0, max((0.85 * elbow_h - paw_h) / math.cos(lean), m0)
+    # |hock - hip| = d with hock = (paw_h + m cos, z_foot - m sin): a quadratic in m
+    dy, dz = y_hip - paw_h, z_hip - z_foot0
+    c_, s_ = math.cos(lean), math.sin(lean)
+    b = -2 * (dy * c_ - dz * s_)
+    c = dy ** 2 + dz ** 2 - d ** 2
+    disc = b * b - 4 * c
+    m = (-b - math.sqrt(disc)) / 2 if disc >= 0 else m0     # the root below the hip
+    m = min(max(m, m_lo), m_hi)
+    y_hock = paw_h + m * c_
+    # the paw's place for that hock height: the hock's horizontal distance from the hip that gives d
+    dz_need = math.sqrt(max(d ** 2 - (y_hip - y_hock) ** 2, 0.0))
+    z_hock = min(max(z_hip - dz_need, z_foot0 - m * s_ - 0.12 * H), z_foot0 - m * s_ + 0.15 * H)
+    # never farther from the hip than the two bones reach (the femur and tibia keep their lengths)
+    reach = 0.999 * (femur + tibia)
+    if math.hypot(y_hip - y_hock, z_hip - z_hock) > reach:
+        z_hock = z_hip - math.sqrt(max(reach ** 2 - (y_hip - y_hock) ** 2, 0.0))
+    z_foot = z_hock + m * s_
+    y_st, z_st = _stifle((y_hip, z_hip), (y_hock, z_hock), femur, tibia)
+    return (y_st, z_st), (y_hock, z_hock), z_foot
+
+
+def neutral_joints(p: DogParams, anatomy: int = 1, trunk_length: float | None = None) -> np.ndarray:
+    """(43, 3) joint positions of the standing dog, metres, body frame.
+
+    anatomy: 1 (the training data's dogs) or 2 (docs/anatomy.md: neck base in front of the withers,
+    humerus 27 % of the fore leg with the elbow under the scapula top, femur = scapula, tibia 1.2 x
+    forearm). trunk_length: the joint-to-joint trunk length L, metres, instead of body_length_ratio x H
+    (anatomy 2's `make_dog` passes it so that the mesh's body length is the asked one).
+    """
+    v2 = check_anatomy(anatomy) == 2
     H = p.withers_height
-    L = p.body_length_ratio * H                 # point of shoulder .. point of buttock
+    L = p.body_length_ratio * H if trunk_length is None else trunk_length   # point of shoulder .. point of buttock
     elbow_h = p.leg_length_ratio * H
     chest_depth = H - elbow_h
     chest_w = p.chest_width_ratio * H
@@ -55,11 +162,19 @@ def neutral_joints(p: DogParams) -> np.ndarray:
         # fore leg: scapula top -> point of shoulder -> elbow -> carpus -> fetlock -> toe tip
         y_arm = elbow_h + 0.45 * chest_depth
         scap_drop = H - 0.04 * H - y_arm
-        put(f"{side}Shoulder", s * 0.28 * chest_w, H - 0.04 * H, z_point_shoulder - 0.75 * scap_drop)
-        put(f"{side}Arm", s * 0.42 * chest_w, y_arm, z_point_shoulder - 0.05 * L)
-        z_elbow = z_point_shoulder - 0.05 * L - (0.3 + 0.25 * ang) * (y_arm - elbow_h)
-        put(f"{side}Forearm", s * 0.40 * chest_w, elbow_h, z_elbow)
         y_carpus = max(0.28 * elbow_h, paw_h + 0.25 * paw_len)
+        z_arm = z_point_shoulder - 0.05 * L
+        if v2:
+            rest = (math.hypot(elbow_h - y_carpus, 0.02 * H) + math.hypot(y_carpus - paw_h, 0.25 * (y_carpus - paw_h))
+                    + math.hypot(paw_h - 0.12 * paw_len, 0.75 * paw_len))
+            z_elbow = z_arm - _elbow_back_v2(H - 0.04 * H, y_arm, elbow_h, rest)
+            z_scapula = z_elbow                  # elbow under the scapula top (pug, whippet standards)
+        else:
+            z_scapula = z_point_shoulder - 0.75 * scap_drop
+            z_elbow = z_arm - (0.3 + 0.25 * ang) * (y_arm - elbow_h)
+        put(f"{side}Shoulder", s * 0.28 * chest_w, H - 0.04 * H, z_scapula)
+        put(f"{side}Arm", s * 0.42 * chest_w, y_arm, z_arm)
+        put(f"{side}Forearm", s * 0.40 * chest_w, elbow_h, z_elbow)
         put(f"{side}Wrist", s * 0.36 * chest_w, y_carpus, z_elbow + 0.02 * H)
         put(f"{side}Hand", s * 0.36 * chest_w, paw_h, z_elbow + 0.02 * H + 0.25 * (y_carpus - paw_h))
         put(f"{side}Finger", s * 0.36 * chest_w, 0.12 * paw_len, z_elbow + 0.02 * H + 0.25 * (y_carpus - paw_h) + 0.75 * paw_len)
@@ -69,17 +184,37 @@ def neutral_joints(p: DogParams) -> np.ndarray:
         y_hip = X[J["root"], 1] - 0.12 * H
         z_hip = -0.06 * L
         put(f"{side}Leg", s * 0.38 * hip_w, y_hip, z_hip)
+        if v2:
+            # femur FEMUR_OVER_SCAPULA x the scapula, tibia TIBIA_OVER_FOREARM x the forearm; the paw placed and
+            # the two-bone chain solved so that the dog stands (`_hind_leg_v2`)
+            femur = FEMUR_OVER_SCAPULA * float(np.linalg.norm(X[J[f"{side}Shoulder"]] - X[J[f"{side}Arm"]]))
+            tibia = TIBIA_OVER_FOREARM * float(np.linalg.norm(X[J[f"{side}Forearm"]] - X[J[f"{side}Wrist"]]))
+            z_rear = _buttock_v2(p, L, z_hip, y_hip, H, elbow_h)
+            (y_stifle, z_stifle), (y_hock, z_hock), z_foot = _hind_leg_v2(
+                (y_hip, z_hip), femur, tibia, z_rear, paw_h, paw_len, y_carpus + 0.35 * (elbow_h - y_carpus),
+                elbow_h, H, ang)
+            put(f"{side}LowerLeg", s * 0.42 * hip_w, y_stifle, z_stifle)
+            put(f"{side}Ankle", s * 0.36 * hip_w, y_hock, z_hock)
+            put(f"{side}Foot", s * 0.36 * hip_w, paw_h, z_foot)
+            put(f"{side}Toe", s * 0.36 * hip_w, 0.12 * paw_len, z_foot + 0.75 * paw_len)
+            continue
         y_hock = 0.27 * H * (0.8 + 0.4 * p.leg_length_ratio)
-        y_stifle = 0.5 * (y_hip + y_hock) + 0.05 * H
-        put(f"{side}LowerLeg", s * 0.42 * hip_w, y_stifle, z_hip + (0.12 + 0.1 * ang) * H)
+        y_stifle, z_stifle = 0.5 * (y_hip + y_hock) + 0.05 * H, z_hip + (0.12 + 0.1 * ang) * H
         z_hock = z_hip - (0.08 + 0.14 * ang) * H
+        put(f"{side}LowerLeg", s * 0.42 * hip_w, y_stifle, z_stifle)
         put(f"{side}Ankle", s * 0.36 * hip_w, y_hock, z_hock)
         put(f"{side}Foot", s * 0.36 * hip_w, paw_h, z_hock + (0.02 + 0.03 * (1 - ang)) * H)
         put(f"{side}Toe", s * 0.36 * hip_w, 0.12 * paw_len, X[J[f"{side}Foot"], 2] + 0.75 * paw_len)
 
     # neck: four vertebrae-like joints on a gentle curve, ending at the skull base
     neck_len = p.neck_length_ratio * H
-    base = X[J["spine02"]] + np.array([0.0, 0.06 * H, 0.06 * H])
+    if v2:
+        # the neck leaves the back just in front of the withers: its base a quarter of the neck's diameter
+        # below the topline (mesh.py's trunk top), so the crest rises out of the back at the neck's angle
+        y_top = y_spine + 0.1 * chest_depth - 0.02 * H
+        base = np.array([0.0, y_top - 0.25 * p.neck_thickness_ratio * H, X[J["lShoulder"], 2] + 0.05 * H])
+    else:
+        base = X[J["spine02"]] + np.array([0.0, 0.06 * H, 0.06 * H])
     X[J["neck01"]] = base
     chain = ("neck01", "neck02", "neck03", "neck04", "head")
     for k in range(1, 5):
