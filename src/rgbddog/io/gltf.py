@@ -143,7 +143,6 @@ def glb_chunks(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray
             yield q_xyzw.astype("<f4").tobytes()
 
     def local_translations(j):
-        arrays = (root_pos,) if j == 0 else (() if translations is None else (translations,))
         for s in blocks(T):
             if j == 0:
                 t = np.array(root_pos[s], dtype=np.float64)
@@ -151,7 +150,7 @@ def glb_chunks(vertices_rest: np.ndarray, faces: np.ndarray, weights: np.ndarray
                 t = np.broadcast_to(offsets[j], (s.stop - s.start, 3)).copy()
                 if translations is not None:
                     t += translations[s, j]
-            release(*arrays)
+            release(root_pos, translations)             # None and in-memory arrays: nothing to do
             yield t.astype("<f4").tobytes()
 
     samplers, channels = [], []
