@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from rgbddog.body.coat import coat_field, coated, joint_gain, vertex_normals
+from rgbddog.body.coat import coat_field, coated, joint_gain
+from rgbddog.body.mesh import vertex_normals
 from rgbddog.body.dog import make_dog
 from rgbddog.body.params import load_params
 from rgbddog.body.skeleton import JOINT_INDEX

@@ -92,3 +92,23 @@ def test_joint_weights_follow_bone_deviation(setup):
     stretched[0, 5] += [0.5, 0, 0]                                      # lForearm 50 cm off: its bone >2x long
     w = joint_weights(stretched, dog.bone_lengths)[0]
     assert 0 < w[5] < 0.5 * 0.8 and w[4] == 0.5                          # W1 of lForearm is 0.8, of lArm 0.5
+
+
+def test_mesh_matching_leaves_no_cyclic_garbage(setup):
+    """The matches of every frame and round build no reference cycles (a trimesh.Trimesh per frame did:
+    they waited for the cyclic collector and the heap grew with the recording's length)."""
+    import gc
+    from rgbddog.refine.mesh_align import DepthCloud
+    dog, prior, *_ = setup
+    fitter = PriorFitter(prior, dog, FitConfig())
+    rng = np.random.default_rng(0)
+    clouds = [DepthCloud(rng.normal(size=(300, 3)), rng.normal(size=(300, 3))) for _ in range(6)]
+    transforms = torch.eye(4).expand(6, 43, 4, 4).clone()
+    gc.collect()
+    gc.disable()
+    try:
+        vidx, pts, pw = fitter.match(transforms, clouds)
+        assert (pw == 1).all() and vidx.shape == (6, fitter.cfg.mesh_pairs)
+        assert gc.collect() == 0
+    finally:
+        gc.enable()

@@ -4,7 +4,8 @@ from rgbddog.body.dog import make_dog
 from rgbddog.body.params import preset
 from rgbddog.camera import KINECT_V2, orbit_pose
 from rgbddog.render.scene import render_depth
-from rgbddog.refine.mesh_align import depth_cloud, mesh_cloud_pairs, vertex_normals
+from rgbddog.body.mesh import vertex_normals
+from rgbddog.refine.mesh_align import depth_cloud, mesh_cloud_pairs
 
 
 def test_cloud_matches_the_posed_mesh(dogs):

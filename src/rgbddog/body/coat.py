@@ -17,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .mesh import vertex_normals
 from .skeleton import JOINT_NAMES
 
 #: fur length relative to the coat's, where a bone's skinning weight is (a joint's name starting with the key)
@@ -32,18 +33,6 @@ COAT_SCALES_M = (0.15, 0.06, 0.025)
 def joint_gain() -> np.ndarray:
     """(43,) each joint's bone's fur gain (REGION_GAIN by name prefix, else 1)."""
     return np.array([next((g for k, g in REGION_GAIN.items() if n.startswith(k)), 1.0) for n in JOINT_NAMES])
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(V, 3) vertices and (F, 3) faces (counter-clockwise seen from outside) -> (V, 3) unit normals, each
-    the area-weighted mean of its faces' (a vertex on no face: 0)."""
-    v = np.asarray(vertices, np.float64)
-    face_n = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])   # 2 x area
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, faces[:, k], face_n)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
 def coat_field(points: np.ndarray, rng: np.random.Generator, waves: int = 6) -> np.ndarray:

@@ -40,6 +40,20 @@ class Primitives:
     blend: float               # smooth-union radius, metres
 
 
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V, 3) vertices and (F, 3) faces (counter-clockwise seen from outside) -> (V, 3) unit normals, each
+    the area-weighted mean of its faces' (a vertex on no face: 0). Plain numpy, no `trimesh.Trimesh`: a
+    Trimesh holds reference cycles, so the mesh fit's one per frame and round waited for the cyclic
+    garbage collector and the heap grew with the recording's length (docs/benchmarks.md); 7x faster too."""
+    v = np.asarray(vertices, np.float64)
+    face_n = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])   # 2 x area
+    n = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(n, faces[:, k], face_n)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
 def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: float = 0.1, anatomy: int = 1,
                     trunk_length: float | None = None) -> Primitives:
     """Capsules of a dog in its neutral stance; the list is the same for every dog.

@@ -249,7 +249,8 @@ class PriorFitter:
     def match(self, transforms: torch.Tensor, clouds, seed: int = 0):
         """Algorithm 3 matches of the posed vertex subset to each frame's cloud, K sampled per frame
         -> (vertex indices (B, K), points (B, K, 3), weights (B,): 0 for frames without cloud or matches)."""
-        from .mesh_align import mesh_cloud_pairs, vertex_normals
+        from ..body.mesh import vertex_normals
+        from .mesh_align import mesh_cloud_pairs
         from ..body.kinematics import linear_blend_skinning
         rng = np.random.default_rng(seed)
         K = self.cfg.mesh_pairs

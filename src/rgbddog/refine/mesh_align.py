@@ -48,12 +48,6 @@ def depth_cloud(depth_m: np.ndarray, mask: np.ndarray, cam, crop=None, max_point
     return DepthCloud(pts, nrm)
 
 
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(V, 3) vertices, (F, 3) faces -> (V, 3) area-weighted unit vertex normals."""
-    import trimesh
-    return np.asarray(trimesh.Trimesh(vertices, faces, process=False).vertex_normals)
-
-
 def make_matches(src: np.ndarray, src_n: np.ndarray, dst: np.ndarray, dst_n: np.ndarray,
                  max_angle_deg: float = 70.0) -> tuple[np.ndarray, np.ndarray]:
     """Algorithm 3: each source point's nearest target point, kept when their normals differ by less than
