@@ -112,3 +112,19 @@ def test_mesh_matching_leaves_no_cyclic_garbage(setup):
         assert gc.collect() == 0
     finally:
         gc.enable()
+
+
+def test_writing_meshes_leaves_no_cyclic_garbage(setup, tmp_path):
+    """An OBJ per frame through trimesh's export leaves reference cycles; write_meshes collects them."""
+    import gc
+    from rgbddog.refine.sequence import write_meshes
+    dog, prior, gt, noisy, uv = setup
+    fit = PriorFitter(prior, dog, FitConfig()).fit(gt[:3], uv[:3], CAM)
+    gc.collect()
+    gc.disable()
+    try:
+        assert write_meshes(tmp_path, dog, fit, np.arange(3)) == 3
+        assert gc.collect() == 0
+    finally:
+        gc.enable()
+    assert len(list(tmp_path.glob("*.obj"))) == 3

@@ -231,6 +231,7 @@ def write_animation_glb(path: Path, dog: Dog, fit: FitResult, frame_time: float,
 
 def write_meshes(out_dir: Path, dog: Dog, fit: FitResult, frames: np.ndarray) -> int:
     """One OBJ per fitted frame (camera frame) -> the number written."""
+    import gc
     from ..io.export import obj_text
     n = 0
     for k in np.flatnonzero(~fit.flagged):
@@ -238,6 +239,14 @@ def write_meshes(out_dir: Path, dog: Dog, fit: FitResult, frames: np.ndarray) ->
                          np.array(fit.translations[k:k + 1]))[0]
         atomic_write_text(out_dir / f"{int(frames[k]):06d}.obj", obj_text(verts, dog.faces))
         n += 1
+        if n % MESH_GC_EVERY == 0:
+            # trimesh's export leaves ~150 KB of reference cycles a mesh, which the cyclic collector
+            # otherwise takes only now and then: memory would grow with the recording's length
+            gc.collect()
         if n % BLOCK == 0:
             release(fit.quats, fit.joints_cam, fit.translations)
+    gc.collect()
     return n
+
+
+MESH_GC_EVERY = 64
