@@ -129,19 +129,26 @@ def test_every_random_version_2_dog_has_a_muzzle(anatomy):
         assert cfr > 0.1 and lm["crease"] > anatomy.NO_STOP_CREASE, (seed, cfr, lm["crease"])
 
 
-@pytest.mark.parametrize("name", ("whippet", "labrador", "german_shepherd", "rottweiler", "dachshund"))
+@pytest.mark.parametrize("name", ("whippet", "labrador", "german_shepherd", "rottweiler", "dachshund", "corgi",
+                                  "basset_hound"))
 def test_version_2_hind_legs_stand(anatomy, name):
-    """The standing hind leg (docs/anatomy.md, "Hind legs"): metatarsus near vertical ("hock to heel
-    perpendicular to the ground"), the stifle bent 100-140 degrees on the long-legged presets (ours: no numeric
-    source), the paw under or just behind the point of buttock and the hock not far behind it; G6's bone
-    ratios kept."""
+    """The standing hind leg (docs/anatomy.md, G7 and G8): metatarsus near vertical ("hock to heel
+    perpendicular to the ground"), the stifle bent 100-140 degrees on the long-legged presets and at most 135
+    on the short-legged ones (ours: no numeric source; corgi and basset stood on straight legs, 169-170
+    degrees), the stifle in front of the hip (G8: not hidden under it), the hock near under the point of
+    buttock; G6's bone ratios kept."""
+    from rgbddog.body.skeleton import JOINT_INDEX as J
     p = preset(name, 2)
-    m = anatomy.measure(make_dog(p, anatomy=2))
+    dog = make_dog(p, anatomy=2)
+    m = anatomy.measure(dog)
+    X, H = dog.neutral_joints, m["withers_m"]
     assert abs(m["hind_metatarsus_deg"]) <= 12, m["hind_metatarsus_deg"]
     if p.leg_length_ratio > 0.4:
         assert 98 <= m["stifle_deg"] <= 140, m["stifle_deg"]        # STIFLE_DEG 100 at rear_angulation 1
         assert 0.9 <= m["femur_over_scapula"] <= 1.1 and 1.1 <= m["tibia_over_forearm"] <= 1.3
+        assert -0.10 <= m["hock_behind_buttock"] <= 0.20, m["hock_behind_buttock"]
     else:
-        assert m["stifle_deg"] < 175                     # short legs: at least not stretched past the bones
-    assert -0.10 <= m["paw_behind_buttock"] <= 0.15, m["paw_behind_buttock"]   # dachshund: 0.07 H in front
-    assert m["hock_behind_buttock"] <= 0.20, m["hock_behind_buttock"]
+        assert m["stifle_deg"] <= 135, m["stifle_deg"]   # short legs: bent, not a column
+        assert m["hock_behind_buttock"] >= -0.35, m["hock_behind_buttock"]   # basset: under its hip (-0.29)
+    stifle_ahead = (X[J["lLowerLeg"], 2] - X[J["lLeg"], 2]) / H
+    assert 0.05 <= stifle_ahead <= 0.2, stifle_ahead

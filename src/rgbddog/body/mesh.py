@@ -160,16 +160,34 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     # legs
     for s in ("l", "r"):
         jt = lambda n: X[J[f"{s}{n}"]]
-        add(f"{s}Shoulder", jt("Shoulder"), jt("Arm"), [1.2 * leg_r, 1.6 * leg_r], [1.5 * leg_r, 1.7 * leg_r])
-        add(f"{s}Arm", jt("Arm"), jt("Forearm"), [1.5 * leg_r, 1.8 * leg_r], [1.1 * leg_r, 1.3 * leg_r])
+        if v2:
+            # version 2's humerus is longer and laid back under the chest: version 1's radii made the upper arm
+            # a ball under the point of shoulder; the arm lies flat on the chest (G8)
+            add(f"{s}Shoulder", jt("Shoulder"), jt("Arm"), [1.1 * leg_r, 1.4 * leg_r], [1.25 * leg_r, 1.45 * leg_r])
+            add(f"{s}Arm", jt("Arm"), jt("Forearm"), [1.2 * leg_r, 1.45 * leg_r], [1.05 * leg_r, 1.2 * leg_r])
+        else:
+            add(f"{s}Shoulder", jt("Shoulder"), jt("Arm"), [1.2 * leg_r, 1.6 * leg_r], [1.5 * leg_r, 1.7 * leg_r])
+            add(f"{s}Arm", jt("Arm"), jt("Forearm"), [1.5 * leg_r, 1.8 * leg_r], [1.1 * leg_r, 1.3 * leg_r])
         add(f"{s}Forearm", jt("Forearm"), jt("Wrist"), [1.05 * leg_r, 1.15 * leg_r], [0.8 * leg_r, 0.8 * leg_r])
         add(f"{s}Wrist", jt("Wrist"), jt("Hand"), [0.8 * leg_r, 0.75 * leg_r], [0.85 * leg_r, 0.8 * leg_r])
         paw_len = p.paw_size_ratio * H
         add(f"{s}Hand", jt("Hand") - 0.1 * (jt("Finger") - jt("Hand")), jt("Finger"),
             [max(0.9 * leg_r, 0.3 * paw_len), 0.32 * paw_len], [max(0.7 * leg_r, 0.22 * paw_len), 0.2 * paw_len])
         thigh_r = min(2.1 * leg_r * (0.8 + 0.2 * bulk), 0.25 * chest_depth)
-        add(f"{s}Leg", jt("Leg"), jt("LowerLeg"), [thigh_r, 1.6 * thigh_r], [0.6 * thigh_r, 0.85 * thigh_r])
-        add(f"{s}LowerLeg", jt("LowerLeg"), jt("Ankle"), [0.65 * thigh_r, 0.9 * thigh_r], [0.6 * leg_r, 0.65 * leg_r])
+        if v2:
+            # the thigh a wedge, broad at the hip (from just in front of the hip joint back to the point of
+            # buttock) and narrowing to the stifle, which shows at the front of its lower end; the second thigh
+            # (gaskin) behind the top of the tibia, tapering to the hock (G8; version 1's round thigh hid the
+            # stifle, and its 1.6 thigh radii fore and aft made it a ball on the shorter version-2 trunk)
+            back = np.array([0.0, 0.0, -1.0])
+            top_r = 0.9 * thigh_r
+            add(f"{s}Leg", jt("Leg") + 0.3 * top_r * back, jt("LowerLeg") + 0.3 * leg_r * back,
+                [0.75 * thigh_r, top_r], [1.0 * leg_r, 1.3 * leg_r])
+            add(f"{s}LowerLeg", jt("LowerLeg") + 0.8 * leg_r * back + 0.1 * (jt("Ankle") - jt("LowerLeg")),
+                jt("Ankle"), [0.9 * leg_r, 1.5 * leg_r], [0.6 * leg_r, 0.65 * leg_r])
+        else:
+            add(f"{s}Leg", jt("Leg"), jt("LowerLeg"), [thigh_r, 1.6 * thigh_r], [0.6 * thigh_r, 0.85 * thigh_r])
+            add(f"{s}LowerLeg", jt("LowerLeg"), jt("Ankle"), [0.65 * thigh_r, 0.9 * thigh_r], [0.6 * leg_r, 0.65 * leg_r])
         add(f"{s}Ankle", jt("Ankle"), jt("Foot"), [0.6 * leg_r, 0.62 * leg_r], [0.75 * leg_r, 0.7 * leg_r])
         add(f"{s}Foot", jt("Foot") - 0.1 * (jt("Toe") - jt("Foot")), jt("Toe"),
             [max(0.85 * leg_r, 0.28 * paw_len), 0.3 * paw_len], [max(0.65 * leg_r, 0.2 * paw_len), 0.18 * paw_len])

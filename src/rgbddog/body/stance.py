@@ -65,66 +65,42 @@ def _stifle(hip, hock, femur, tibia):
     return hip + a * u + h * normal
 
 
-#: anatomy 2 hind leg in the standing dog (docs/anatomy.md, "Hind legs"): the stifle angle (femur to tibia) the
-#: two-bone solve aims at, degrees, at rear_angulation 0 and 1 (linear); the metatarsus's lean from the
-#: vertical (the hock behind the paw, "hock to heel perpendicular to the ground"); the toe tip's place behind
-#: the point of buttock, H per unit of rear_angulation ("a plumb line dropped from the rear projection of the
-#: hip should fall to the ground just at the front of the toes")
+#: anatomy 2 hind leg in the standing dog (docs/anatomy.md, "G7" and "G8"): the stifle angle (femur to tibia)
+#: the leg aims at, degrees, at rear_angulation 0 and 1 (linear); the metatarsus's lean from the vertical (the
+#: hock behind the paw, "hock to heel perpendicular to the ground"); the femur's forward lean from the vertical
+#: (G8: the stifle in front of the hip, under the front of the thigh, instead of under the hip with the tibia
+#: running far back: the leg read as set back)
 STIFLE_DEG = (135.0, 100.0)
 METATARSUS_LEAN_DEG = 5.0
-TOE_BEHIND_BUTTOCK = 0.02
+FEMUR_LEAN_DEG = 20.0
 
 
-def _buttock_v2(p: DogParams, L: float, z_hip: float, y_hip: float, H: float, elbow_h: float) -> float:
-    """Anatomy 2: the point of buttock (z, metres) that mesh.body_primitives will give, estimated in the stance:
-    the rear of the hindquarters capsule (from -0.07 L, its round cap) or of the thigh's (from the hip),
-    whichever is further back (the formulas of mesh.body_primitives' trunk and thigh capsules)."""
-    chest_depth = H - elbow_h
-    half_w = 0.5 * p.chest_width_ratio * H * p.bulk
-    chest_rw = 0.5 * chest_depth * (0.9 + 0.1 * p.bulk)
-    top = H - 0.02 * H                                      # spine top (y_spine + 0.1 chest depth - 0.02 H)
-    belly_bottom = (top - 2 * chest_rw) + p.belly_tuck * 0.55 * chest_depth + 0.1 * chest_depth
-    croup_rw = max(0.5 * (top - belly_bottom), 0.28 * chest_depth * p.bulk)
-    z_croup = -0.07 * L - 0.5 * (0.85 * half_w + 0.9 * croup_rw)
-    leg_r = 0.5 * p.leg_thickness_ratio * H
-    thigh_r = min(2.1 * leg_r * (0.8 + 0.2 * p.bulk), 0.25 * chest_depth)
-    return min(z_croup, z_hip - 1.3 * thigh_r)
-
-
-def _hind_leg_v2(hip, femur, tibia, z_rear, paw_h, paw_len, met_height, elbow_h, H, ang):
+def _hind_leg_v2(hip, femur, tibia, paw_h, met_height, elbow_h, ang):
     """Anatomy 2 hind leg, standing: ((y, z) stifle, (y, z) hock, z of the metatarsophalangeal joint), metres.
 
-    The toe tip goes TOE_BEHIND_BUTTOCK x rear_angulation x H behind the point of buttock z_rear, the
-    metatarsus leans METATARSUS_LEAN_DEG from the vertical; its length (the hock's height) is what puts the
-    hock at the distance from the hip that gives the stifle its STIFLE_DEG angle, at least 0.5 x the
-    default (met_height: the hock height G6 gave, 35 % of the way from the carpus to the elbow) and the
-    hock below 0.85 x the elbow (or at the default); where a limit binds, the paw moves (at most 0.12 H back or
-    0.15 H forward) to reach the angle, and forward as far as needed for the bones to reach the hock. The stifle is the two-bone solution from the hip to the hock, bending forward."""
+    The femur leans FEMUR_LEAN_DEG forward from the vertical and the tibia turns back from it by the stifle's
+    STIFLE_DEG angle; the metatarsus leans METATARSUS_LEAN_DEG from the vertical down to the paw. Where that
+    puts the hock outside its heights (at least 0.5 x the default met_height, G6's hock height 35 % of the way
+    from the carpus to the elbow; at most 0.85 x the elbow or the default) the hock is held at the bound and
+    the stifle angle kept: the femur's lean gives way (the short-legged dogs, whose hocks cannot rise higher
+    under their low elbows); where even the straight leg cannot reach, the hock rises to what it reaches."""
     y_hip, z_hip = hip
     theta = math.radians(STIFLE_DEG[0] + (STIFLE_DEG[1] - STIFLE_DEG[0]) * ang)
-    d = math.sqrt(femur ** 2 + tibia ** 2 - 2 * femur * tibia * math.cos(theta))   # hip to hock
+    alpha = math.radians(FEMUR_LEAN_DEG)
+    beta = math.pi - theta - alpha                      # the tibia's lean back from the vertical
+    y_st, z_st = y_hip - femur * math.cos(alpha), z_hip + femur * math.sin(alpha)
+    y_hock, z_hock = y_st - tibia * math.cos(beta), z_st - tibia * math.sin(beta)
     lean = math.radians(METATARSUS_LEAN_DEG)
-    z_foot0 = z_rear - TOE_BEHIND_BUTTOCK * ang * H - 0.75 * paw_len
-    m0 = (met_height - paw_h) / math.cos(lean)
-    m_lo, m_hi = 0.5 * m0, max((0.85 * elbow_h - paw_h) / math.cos(lean), m0)
-    # |hock - hip| = d with hock = (paw_h + m cos, z_foot - m sin): a quadratic in m
-    dy, dz = y_hip - paw_h, z_hip - z_foot0
-    c_, s_ = math.cos(lean), math.sin(lean)
-    b = -2 * (dy * c_ - dz * s_)
-    c = dy ** 2 + dz ** 2 - d ** 2
-    disc = b * b - 4 * c
-    m = (-b - math.sqrt(disc)) / 2 if disc >= 0 else m0     # the root below the hip
-    m = min(max(m, m_lo), m_hi)
-    y_hock = paw_h + m * c_
-    # the paw's place for that hock height: the hock's horizontal distance from the hip that gives d
-    dz_need = math.sqrt(max(d ** 2 - (y_hip - y_hock) ** 2, 0.0))
-    z_hock = min(max(z_hip - dz_need, z_foot0 - m * s_ - 0.12 * H), z_foot0 - m * s_ + 0.15 * H)
-    # never farther from the hip than the two bones reach (the femur and tibia keep their lengths)
-    reach = 0.999 * (femur + tibia)
-    if math.hypot(y_hip - y_hock, z_hip - z_hock) > reach:
-        z_hock = z_hip - math.sqrt(max(reach ** 2 - (y_hip - y_hock) ** 2, 0.0))
-    z_foot = z_hock + m * s_
-    y_st, z_st = _stifle((y_hip, z_hip), (y_hock, z_hock), femur, tibia)
+    y_lo = paw_h + 0.5 * (met_height - paw_h)
+    y_hi = max(0.85 * elbow_h, met_height)
+    if not y_lo <= y_hock <= y_hi:
+        y_hock = min(max(y_hock, y_lo), y_hi)
+        d = math.sqrt(femur ** 2 + tibia ** 2 - 2 * femur * tibia * math.cos(theta))   # hip to hock
+        y_hock = max(y_hock, y_hip - 0.999 * (femur + tibia))                           # what the bones reach
+        dy = y_hip - y_hock
+        z_hock = z_hip - math.sqrt(max(d ** 2 - dy ** 2, 0.0))                          # behind the hip
+        y_st, z_st = _stifle((y_hip, z_hip), (y_hock, z_hock), femur, tibia)
+    z_foot = z_hock + (y_hock - paw_h) * math.tan(lean)
     return (y_st, z_st), (y_hock, z_hock), z_foot
 
 
@@ -181,18 +157,19 @@ def neutral_joints(p: DogParams, anatomy: int = 1, trunk_length: float | None = 
 
         # hind leg: hip -> stifle -> hock -> metatarsophalangeal joint -> toe tip
         hip_w = 0.8 * chest_w
-        y_hip = X[J["root"], 1] - 0.12 * H
+        # anatomy 2: the hip joint 0.24 of the chest depth under the root (0.12 H on a chest of half the height,
+        # as version 1 everywhere): a deep-bodied, short-legged dog's hip sits lower in its deeper hindquarters,
+        # so its stifle can bend at the asked angle over a hock under its low elbow (G8)
+        y_hip = X[J["root"], 1] - (0.24 * chest_depth if v2 else 0.12 * H)
         z_hip = -0.06 * L
         put(f"{side}Leg", s * 0.38 * hip_w, y_hip, z_hip)
         if v2:
-            # femur FEMUR_OVER_SCAPULA x the scapula, tibia TIBIA_OVER_FOREARM x the forearm; the paw placed and
-            # the two-bone chain solved so that the dog stands (`_hind_leg_v2`)
+            # femur FEMUR_OVER_SCAPULA x the scapula, tibia TIBIA_OVER_FOREARM x the forearm, the leg bent so
+            # that the dog stands with the stifle in front of the hip (`_hind_leg_v2`)
             femur = FEMUR_OVER_SCAPULA * float(np.linalg.norm(X[J[f"{side}Shoulder"]] - X[J[f"{side}Arm"]]))
             tibia = TIBIA_OVER_FOREARM * float(np.linalg.norm(X[J[f"{side}Forearm"]] - X[J[f"{side}Wrist"]]))
-            z_rear = _buttock_v2(p, L, z_hip, y_hip, H, elbow_h)
             (y_stifle, z_stifle), (y_hock, z_hock), z_foot = _hind_leg_v2(
-                (y_hip, z_hip), femur, tibia, z_rear, paw_h, paw_len, y_carpus + 0.35 * (elbow_h - y_carpus),
-                elbow_h, H, ang)
+                (y_hip, z_hip), femur, tibia, paw_h, y_carpus + 0.35 * (elbow_h - y_carpus), elbow_h, ang)
             put(f"{side}LowerLeg", s * 0.42 * hip_w, y_stifle, z_stifle)
             put(f"{side}Ankle", s * 0.36 * hip_w, y_hock, z_hock)
             put(f"{side}Foot", s * 0.36 * hip_w, paw_h, z_foot)
