@@ -158,9 +158,10 @@ def neutral_joints(p: DogParams, anatomy: int = 1, trunk_length: float | None = 
         # hind leg: hip -> stifle -> hock -> metatarsophalangeal joint -> toe tip
         hip_w = 0.8 * chest_w
         # anatomy 2: the hip joint 0.24 of the chest depth under the root (0.12 H on a chest of half the height,
-        # as version 1 everywhere): a deep-bodied, short-legged dog's hip sits lower in its deeper hindquarters,
-        # so its stifle can bend at the asked angle over a hock under its low elbow (G8)
-        y_hip = X[J["root"], 1] - (0.24 * chest_depth if v2 else 0.12 * H)
+        # as version 1 everywhere) and 0.4 of the chest depth's excess over H / 2 lower still: a deep-bodied,
+        # short-legged dog's hip sits low in its deep hindquarters, so that its femur brings the stifle down to
+        # the flank, where it shows, and the leg can bend at the asked angle over a low hock (G8; our tuning)
+        y_hip = X[J["root"], 1] - (0.24 * chest_depth + 0.4 * max(chest_depth - 0.5 * H, 0.0) if v2 else 0.12 * H)
         z_hip = -0.06 * L
         put(f"{side}Leg", s * 0.38 * hip_w, y_hip, z_hip)
         if v2:
