@@ -152,3 +152,21 @@ def test_version_2_hind_legs_stand(anatomy, name):
         assert m["hock_behind_buttock"] >= -0.35, m["hock_behind_buttock"]   # basset: under its hip (-0.29)
     stifle_ahead = (X[J["lLowerLeg"], 2] - X[J["lLeg"], 2]) / H
     assert 0.05 <= stifle_ahead <= 0.2, stifle_ahead
+
+
+@pytest.mark.parametrize("name", ("pug", "bulldog"))
+def test_version_2_brachycephalic_face_is_round(name):
+    """The muzzle's round front (past its capsule's front end) is drawn with the template's muzzle rings
+    (`mesh._muzzle_front_v2`), not its 14 cap vertices: before, the pug's and bulldog's faces were one flat
+    patch (longest edge 2.0 cap radii, 129 and 159 faces); now 1.4 and 1.5, 204 and 241."""
+    from rgbddog.body.dog import _standing_body
+    from rgbddog.body.mesh import MUZZLE, _frames, body_primitives, template
+    p = preset(name, 2)
+    X, V, _ = _standing_body(p, 2)
+    prims = body_primitives(p, X, anatomy=2)
+    axis = _frames(prims)[0][MUZZLE]
+    F = template().faces
+    front = (V - prims.end[MUZZLE]) @ axis > 0
+    f = F[front[F].all(1)]
+    edges = np.linalg.norm(V[f] - V[np.roll(f, 1, axis=1)], axis=2)
+    assert len(f) > 180 and edges.max() < 1.6 * prims.radii_end[MUZZLE].mean(), (len(f), edges.max())

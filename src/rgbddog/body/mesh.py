@@ -141,8 +141,14 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
             h_muzzle = up_tip + 0.8 * mw * np.sqrt(max(1.0 - ((t_crease - t_end) / (0.825 * mw)) ** 2, 0.0))
         rise = min(max((h_muzzle - 0.25 * cr) / (0.85 * cr), 0.0), 1.0)
         t_cranium = max(t_crease - 0.875 * cr * np.sqrt(1.0 - rise ** 2), 0.3 * skull)
-        add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + t_cranium * axis + 0.25 * cr * up,
-            [cr, cr], [0.9 * cr, 0.85 * cr])
+        # the cranium keeps version 1's taper and slope per unit length (radii 1 -> 0.9, 0.85 cr and the axis
+        # 0.05 cr down over 0.55 skull): a short cranium (pug, bulldog) tapering as much over its short length
+        # had a corner at its front end, on top of the head, that the stop finder took for the stop (bulldog
+        # CFR 1.7 on the capsule surface; the mesh measured 0.31 only at the flat face patch's fold, G8)
+        f_len = (t_cranium - 0.2 * skull) / (0.55 * skull)
+        add("head", head + 0.2 * skull * axis + 0.3 * cr * up,
+            head + t_cranium * axis + (0.3 - 0.05 * f_len) * cr * up,
+            [cr, cr], [(1.0 - 0.1 * f_len) * cr, (1.0 - 0.15 * f_len) * cr])
         add("head", head + t_stop * axis + up_stop * up, head + t_end * axis + up_tip * up,
             [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
     else:
@@ -375,12 +381,56 @@ def transfer_template(prims: Primitives, tpl: Template | None = None, anatomy: i
     tc = np.clip(tpl.t, 0.0, 1.0)
     r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
     along = tpl.t * length
+    side_n, up_n = tpl.side, tpl.up
     if check_anatomy(anatomy) == 2:
         ref = reference_primitives()
         _, ref_length, _, _ = _frames(ref)
         beyond = (tpl.t - tc) * ref_length / _cap_radius(ref, tc)     # past the ends, in cap radii
         along = tc * length + beyond * _cap_radius(prims, tc)
+        along, side_n, up_n, r = _muzzle_front_v2(prims, ref, tpl, length, ref_length, along, r)
     cand = (prims.start[None] + along[..., None] * axis[None]
-            + (tpl.side * r[..., 0])[..., None] * side[None] + (tpl.up * r[..., 1])[..., None] * up[None])
+            + (side_n * r[..., 0])[..., None] * side[None] + (up_n * r[..., 1])[..., None] * up[None])
     verts = np.einsum("vp,vpk->vk", tpl.assign, cand)
     return _project(verts, prims)
+
+
+#: anatomy 2: the muzzle's index in `body_primitives` (4 trunk, 5 neck, the cranium, then the muzzle)
+MUZZLE = 10
+#: anatomy 2: where along the template's muzzle the redistribution of `_muzzle_front_v2` starts (its length)
+MUZZLE_FRONT_FROM = 0.25
+
+
+def _muzzle_front_v2(prims: Primitives, ref: Primitives, tpl: Template, length, ref_length, along, r):
+    """Anatomy 2, the muzzle column of `transfer_template`: (along (V, P), side (V, P), up (V, P), r (V, P, 2))
+    with the template's muzzle vertices from MUZZLE_FRONT_FROM of its length to the nose's pole spread over
+    the same stretch of this dog's muzzle in proportion to the meridian's arc length (the straight side, then
+    the quarter circle of the round front). The template's muzzle is a mesocephalic one (4.2 cap radii long):
+    a brachycephalic muzzle (pug, bulldog: 0.3) is nearly all round front, which the template's 14 cap
+    vertices drew as a flat patch; its straight side's rings now go round the front instead. Only where this
+    dog's muzzle is shorter, in cap radii, than the template's (otherwise as before)."""
+    m = MUZZLE
+    R, R_ref = float(prims.radii_end[m].mean()), float(ref.radii_end[m].mean())
+    L, L_ref = float(length[m]), float(ref_length[m])
+    side_n, up_n = tpl.side.copy(), tpl.up.copy()
+    if L / R >= L_ref / R_ref:
+        return along, side_n, up_n, r
+    t = tpl.t[:, m]
+    rho = np.hypot(tpl.side[:, m], tpl.up[:, m])
+    la = np.maximum(t - 1.0, 0.0) * L_ref / R_ref                 # past the front end, in cap radii
+    s_ref = np.where(t <= 1.0, t * L_ref, L_ref + R_ref * np.arctan2(la, rho))
+    t0 = MUZZLE_FRONT_FROM
+    u = (s_ref - t0 * L_ref) / ((1 - t0) * L_ref + 0.5 * np.pi * R_ref)
+    front = u > 0                                                  # the stretch that is redistributed
+    s_new = t0 * L + u * ((1 - t0) * L + 0.5 * np.pi * R)
+    q = np.hypot(rho, la)                                          # the vertex's distance in radii (~1)
+    phi = np.clip((s_new - L) / R, 0.0, 0.5 * np.pi)               # 0 on the straight side
+    direction = np.stack([tpl.side[:, m], tpl.up[:, m]], -1) / np.maximum(rho, 1e-9)[:, None]
+    radial = np.where(s_new <= L, rho, q * np.cos(phi))
+    new_along = np.where(s_new <= L, s_new, L + q * np.sin(phi) * R)
+    along, r = along.copy(), r.copy()
+    along[front, m] = new_along[front]
+    side_n[front, m] = radial[front] * direction[front, 0]
+    up_n[front, m] = radial[front] * direction[front, 1]
+    tc = np.clip(new_along / max(L, 1e-9), 0.0, 1.0)
+    r[front, m] = prims.radii_start[m] + tc[front, None] * (prims.radii_end[m] - prims.radii_start[m])
+    return along, side_n, up_n, r
