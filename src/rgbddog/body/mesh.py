@@ -86,8 +86,15 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     z_s1, z_s2 = X[J["spine01"], 2], X[J["spine02"], 2]
     z_front = X[J["lArm"], 2] + 0.04 * L
     # trunk: fore chest, rib cage, loin and belly (tucked up), hindquarters
-    add("spine02", [0, chest_cy + 0.05 * chest_depth, z_s2 - 0.05 * L], [0, chest_cy + 0.08 * chest_depth, z_front],
-        [0.95 * half_w, chest_rw], [0.7 * half_w, 0.75 * chest_rw])
+    if v2:
+        # the fore chest's front end higher and smaller: the lower chest line rises from the brisket to the
+        # prosternum in front of the points of shoulder, instead of version 1's round ball below and in front
+        # of them, which the shorter version-2 trunk and the slimmer upper arm left standing out (G8)
+        add("spine02", [0, chest_cy + 0.05 * chest_depth, z_s2 - 0.05 * L], [0, chest_cy + 0.15 * chest_depth, z_front],
+            [0.95 * half_w, chest_rw], [0.65 * half_w, 0.6 * chest_rw])
+    else:
+        add("spine02", [0, chest_cy + 0.05 * chest_depth, z_s2 - 0.05 * L], [0, chest_cy + 0.08 * chest_depth, z_front],
+            [0.95 * half_w, chest_rw], [0.7 * half_w, 0.75 * chest_rw])
     add("spine01", [0, chest_cy, z_s1], [0, chest_cy, z_s2], [half_w, chest_rw], [0.97 * half_w, chest_rw])
     belly_bottom = (top - 2 * chest_rw) + p.belly_tuck * 0.55 * chest_depth + 0.1 * chest_depth
     loin_rw = 0.5 * (top - belly_bottom)
