@@ -86,8 +86,15 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     z_s1, z_s2 = X[J["spine01"], 2], X[J["spine02"], 2]
     z_front = X[J["lArm"], 2] + 0.04 * L
     # trunk: fore chest, rib cage, loin and belly (tucked up), hindquarters
-    add("spine02", [0, chest_cy + 0.05 * chest_depth, z_s2 - 0.05 * L], [0, chest_cy + 0.08 * chest_depth, z_front],
-        [0.95 * half_w, chest_rw], [0.7 * half_w, 0.75 * chest_rw])
+    if v2:
+        # the fore chest's front end higher and smaller: the lower chest line rises from the brisket to the
+        # prosternum in front of the points of shoulder, instead of version 1's round ball below and in front
+        # of them, which the shorter version-2 trunk and the slimmer upper arm left standing out (G8)
+        add("spine02", [0, chest_cy + 0.05 * chest_depth, z_s2 - 0.05 * L], [0, chest_cy + 0.15 * chest_depth, z_front],
+            [0.95 * half_w, chest_rw], [0.65 * half_w, 0.6 * chest_rw])
+    else:
+        add("spine02", [0, chest_cy + 0.05 * chest_depth, z_s2 - 0.05 * L], [0, chest_cy + 0.08 * chest_depth, z_front],
+            [0.95 * half_w, chest_rw], [0.7 * half_w, 0.75 * chest_rw])
     add("spine01", [0, chest_cy, z_s1], [0, chest_cy, z_s2], [half_w, chest_rw], [0.97 * half_w, chest_rw])
     belly_bottom = (top - 2 * chest_rw) + p.belly_tuck * 0.55 * chest_depth + 0.1 * chest_depth
     loin_rw = 0.5 * (top - belly_bottom)
@@ -141,8 +148,14 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
             h_muzzle = up_tip + 0.8 * mw * np.sqrt(max(1.0 - ((t_crease - t_end) / (0.825 * mw)) ** 2, 0.0))
         rise = min(max((h_muzzle - 0.25 * cr) / (0.85 * cr), 0.0), 1.0)
         t_cranium = max(t_crease - 0.875 * cr * np.sqrt(1.0 - rise ** 2), 0.3 * skull)
-        add("head", head + 0.2 * skull * axis + 0.3 * cr * up, head + t_cranium * axis + 0.25 * cr * up,
-            [cr, cr], [0.9 * cr, 0.85 * cr])
+        # the cranium keeps version 1's taper and slope per unit length (radii 1 -> 0.9, 0.85 cr and the axis
+        # 0.05 cr down over 0.55 skull): a short cranium (pug, bulldog) tapering as much over its short length
+        # had a corner at its front end, on top of the head, that the stop finder took for the stop (bulldog
+        # CFR 1.7 on the capsule surface; the mesh measured 0.31 only at the flat face patch's fold, G8)
+        f_len = (t_cranium - 0.2 * skull) / (0.55 * skull)
+        add("head", head + 0.2 * skull * axis + 0.3 * cr * up,
+            head + t_cranium * axis + (0.3 - 0.05 * f_len) * cr * up,
+            [cr, cr], [(1.0 - 0.1 * f_len) * cr, (1.0 - 0.15 * f_len) * cr])
         add("head", head + t_stop * axis + up_stop * up, head + t_end * axis + up_tip * up,
             [mw, 1.0 * mw], [0.85 * mw, 0.8 * mw])
     else:
@@ -160,16 +173,34 @@ def body_primitives(p: DogParams, X: np.ndarray | None = None, ear_thickness: fl
     # legs
     for s in ("l", "r"):
         jt = lambda n: X[J[f"{s}{n}"]]
-        add(f"{s}Shoulder", jt("Shoulder"), jt("Arm"), [1.2 * leg_r, 1.6 * leg_r], [1.5 * leg_r, 1.7 * leg_r])
-        add(f"{s}Arm", jt("Arm"), jt("Forearm"), [1.5 * leg_r, 1.8 * leg_r], [1.1 * leg_r, 1.3 * leg_r])
+        if v2:
+            # version 2's humerus is longer and laid back under the chest: version 1's radii made the upper arm
+            # a ball under the point of shoulder; the arm lies flat on the chest (G8)
+            add(f"{s}Shoulder", jt("Shoulder"), jt("Arm"), [1.1 * leg_r, 1.4 * leg_r], [1.25 * leg_r, 1.45 * leg_r])
+            add(f"{s}Arm", jt("Arm"), jt("Forearm"), [1.2 * leg_r, 1.45 * leg_r], [1.05 * leg_r, 1.2 * leg_r])
+        else:
+            add(f"{s}Shoulder", jt("Shoulder"), jt("Arm"), [1.2 * leg_r, 1.6 * leg_r], [1.5 * leg_r, 1.7 * leg_r])
+            add(f"{s}Arm", jt("Arm"), jt("Forearm"), [1.5 * leg_r, 1.8 * leg_r], [1.1 * leg_r, 1.3 * leg_r])
         add(f"{s}Forearm", jt("Forearm"), jt("Wrist"), [1.05 * leg_r, 1.15 * leg_r], [0.8 * leg_r, 0.8 * leg_r])
         add(f"{s}Wrist", jt("Wrist"), jt("Hand"), [0.8 * leg_r, 0.75 * leg_r], [0.85 * leg_r, 0.8 * leg_r])
         paw_len = p.paw_size_ratio * H
         add(f"{s}Hand", jt("Hand") - 0.1 * (jt("Finger") - jt("Hand")), jt("Finger"),
             [max(0.9 * leg_r, 0.3 * paw_len), 0.32 * paw_len], [max(0.7 * leg_r, 0.22 * paw_len), 0.2 * paw_len])
         thigh_r = min(2.1 * leg_r * (0.8 + 0.2 * bulk), 0.25 * chest_depth)
-        add(f"{s}Leg", jt("Leg"), jt("LowerLeg"), [thigh_r, 1.6 * thigh_r], [0.6 * thigh_r, 0.85 * thigh_r])
-        add(f"{s}LowerLeg", jt("LowerLeg"), jt("Ankle"), [0.65 * thigh_r, 0.9 * thigh_r], [0.6 * leg_r, 0.65 * leg_r])
+        if v2:
+            # the thigh a wedge, broad at the hip (from just in front of the hip joint back to the point of
+            # buttock) and narrowing to the stifle, which shows at the front of its lower end; the second thigh
+            # (gaskin) behind the top of the tibia, tapering to the hock (G8; version 1's round thigh hid the
+            # stifle, and its 1.6 thigh radii fore and aft made it a ball on the shorter version-2 trunk)
+            back = np.array([0.0, 0.0, -1.0])
+            top_r = 0.9 * thigh_r
+            add(f"{s}Leg", jt("Leg") + 0.3 * top_r * back, jt("LowerLeg") + 0.3 * leg_r * back,
+                [0.75 * thigh_r, top_r], [1.0 * leg_r, 1.3 * leg_r])
+            add(f"{s}LowerLeg", jt("LowerLeg") + 0.8 * leg_r * back + 0.1 * (jt("Ankle") - jt("LowerLeg")),
+                jt("Ankle"), [0.9 * leg_r, 1.5 * leg_r], [0.6 * leg_r, 0.65 * leg_r])
+        else:
+            add(f"{s}Leg", jt("Leg"), jt("LowerLeg"), [thigh_r, 1.6 * thigh_r], [0.6 * thigh_r, 0.85 * thigh_r])
+            add(f"{s}LowerLeg", jt("LowerLeg"), jt("Ankle"), [0.65 * thigh_r, 0.9 * thigh_r], [0.6 * leg_r, 0.65 * leg_r])
         add(f"{s}Ankle", jt("Ankle"), jt("Foot"), [0.6 * leg_r, 0.62 * leg_r], [0.75 * leg_r, 0.7 * leg_r])
         add(f"{s}Foot", jt("Foot") - 0.1 * (jt("Toe") - jt("Foot")), jt("Toe"),
             [max(0.85 * leg_r, 0.28 * paw_len), 0.3 * paw_len], [max(0.65 * leg_r, 0.2 * paw_len), 0.18 * paw_len])
@@ -357,12 +388,56 @@ def transfer_template(prims: Primitives, tpl: Template | None = None, anatomy: i
     tc = np.clip(tpl.t, 0.0, 1.0)
     r = prims.radii_start[None] + tc[..., None] * (prims.radii_end - prims.radii_start)[None]
     along = tpl.t * length
+    side_n, up_n = tpl.side, tpl.up
     if check_anatomy(anatomy) == 2:
         ref = reference_primitives()
         _, ref_length, _, _ = _frames(ref)
         beyond = (tpl.t - tc) * ref_length / _cap_radius(ref, tc)     # past the ends, in cap radii
         along = tc * length + beyond * _cap_radius(prims, tc)
+        along, side_n, up_n, r = _muzzle_front_v2(prims, ref, tpl, length, ref_length, along, r)
     cand = (prims.start[None] + along[..., None] * axis[None]
-            + (tpl.side * r[..., 0])[..., None] * side[None] + (tpl.up * r[..., 1])[..., None] * up[None])
+            + (side_n * r[..., 0])[..., None] * side[None] + (up_n * r[..., 1])[..., None] * up[None])
     verts = np.einsum("vp,vpk->vk", tpl.assign, cand)
     return _project(verts, prims)
+
+
+#: anatomy 2: the muzzle's index in `body_primitives` (4 trunk, 5 neck, the cranium, then the muzzle)
+MUZZLE = 10
+#: anatomy 2: where along the template's muzzle the redistribution of `_muzzle_front_v2` starts (its length)
+MUZZLE_FRONT_FROM = 0.25
+
+
+def _muzzle_front_v2(prims: Primitives, ref: Primitives, tpl: Template, length, ref_length, along, r):
+    """Anatomy 2, the muzzle column of `transfer_template`: (along (V, P), side (V, P), up (V, P), r (V, P, 2))
+    with the template's muzzle vertices from MUZZLE_FRONT_FROM of its length to the nose's pole spread over
+    the same stretch of this dog's muzzle in proportion to the meridian's arc length (the straight side, then
+    the quarter circle of the round front). The template's muzzle is a mesocephalic one (4.2 cap radii long):
+    a brachycephalic muzzle (pug, bulldog: 0.3) is nearly all round front, which the template's 14 cap
+    vertices drew as a flat patch; its straight side's rings now go round the front instead. Only where this
+    dog's muzzle is shorter, in cap radii, than the template's (otherwise as before)."""
+    m = MUZZLE
+    R, R_ref = float(prims.radii_end[m].mean()), float(ref.radii_end[m].mean())
+    L, L_ref = float(length[m]), float(ref_length[m])
+    side_n, up_n = tpl.side.copy(), tpl.up.copy()
+    if L / R >= L_ref / R_ref:
+        return along, side_n, up_n, r
+    t = tpl.t[:, m]
+    rho = np.hypot(tpl.side[:, m], tpl.up[:, m])
+    la = np.maximum(t - 1.0, 0.0) * L_ref / R_ref                 # past the front end, in cap radii
+    s_ref = np.where(t <= 1.0, t * L_ref, L_ref + R_ref * np.arctan2(la, rho))
+    t0 = MUZZLE_FRONT_FROM
+    u = (s_ref - t0 * L_ref) / ((1 - t0) * L_ref + 0.5 * np.pi * R_ref)
+    front = u > 0                                                  # the stretch that is redistributed
+    s_new = t0 * L + u * ((1 - t0) * L + 0.5 * np.pi * R)
+    q = np.hypot(rho, la)                                          # the vertex's distance in radii (~1)
+    phi = np.clip((s_new - L) / R, 0.0, 0.5 * np.pi)               # 0 on the straight side
+    direction = np.stack([tpl.side[:, m], tpl.up[:, m]], -1) / np.maximum(rho, 1e-9)[:, None]
+    radial = np.where(s_new <= L, rho, q * np.cos(phi))
+    new_along = np.where(s_new <= L, s_new, L + q * np.sin(phi) * R)
+    along, r = along.copy(), r.copy()
+    along[front, m] = new_along[front]
+    side_n[front, m] = radial[front] * direction[front, 0]
+    up_n[front, m] = radial[front] * direction[front, 1]
+    tc = np.clip(new_along / max(L, 1e-9), 0.0, 1.0)
+    r[front, m] = prims.radii_start[m] + tc[front, None] * (prims.radii_end[m] - prims.radii_start[m])
+    return along, side_n, up_n, r
