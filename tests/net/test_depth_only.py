@@ -11,7 +11,7 @@ from rgbddog.errors import InputError
 from rgbddog.net.config import HourglassConfig, TrainConfig
 from rgbddog.net.infer import prepare_frame
 from rgbddog.net.model import StackedHourglass, load_model
-from rgbddog.net.train import depth_only_augment, prepare, train
+from rgbddog.net.train import depth_only_augment, prepare, segmenter_box, train
 
 
 @pytest.fixture(scope="module")
@@ -100,6 +100,65 @@ def test_walls_stand_behind_the_dog(monkeypatch):
     assert (xw[:, 1] == 1).all()                                       # ... and every pixel a reading (+1: far)
     assert (xw[:, 0][new] >= (far[:, None, None].expand_as(new))[new] + clear).all()
     assert (xw[:, 1][new] == 1).all() and (xw[:, 0] <= x[:, 0] + 1e-6)[x[:, 1] > 0].all()   # only ever nearer
+
+
+def _cropped_dog(S, tail_read=True):
+    """A dog's full-image mask cropped as the shards crop it (Algorithm 1 from the whole silhouette), and its
+    readings in the crop: a body and a thin tail to the right, the tail read or not."""
+    from rgbddog.data.targets import crop_image, crop_transform
+    mask = np.zeros((424, 512), bool)
+    mask[200:240, 200:290] = True                                      # body
+    mask[205:208, 290:320] = True                                      # tail
+    depth = np.where(mask, 2.0, 0.0)
+    if not tail_read:
+        depth[205:208, 290:320] = 0.0                                  # seen edge-on: no readings
+    tf = crop_transform(mask, S)
+    dog = torch.from_numpy(crop_image(mask.astype(float), mask, tf) > 0)[None]
+    read = torch.from_numpy(crop_image(depth, mask, tf) > 0)[None]
+    x = torch.zeros(1, 2, S, S)
+    x[:, 0] = torch.where(read, torch.linspace(-0.5, 0.5, S)[None, None, :].expand(1, S, S), torch.zeros(1, S, S))
+    x[:, 1] = read.float()
+    return x, dog, tf
+
+
+def test_segmenter_box_leaves_a_fully_read_dog_where_it_was(monkeypatch):
+    import rgbddog.net.train as train_module
+    monkeypatch.setattr(train_module, "BOX_P", 1.0)
+    monkeypatch.setattr(train_module, "BOX_SHRINK_PX", 0.0)
+    S = 128
+    x, dog, tf = _cropped_dog(S)
+    j = torch.rand(1, 43, 3) * (S - 1)
+    same_x, same_j = segmenter_box(x, j, dog, torch.tensor([tf.a]), torch.Generator().manual_seed(0), 0.0)
+    assert torch.equal(same_x, x) and torch.equal(same_j, j)           # p = 0: nothing moves
+    x2, j2 = segmenter_box(x, j, dog, torch.tensor([tf.a]), torch.Generator().manual_seed(0), 1.0)
+    assert (j2[..., :2] - j[..., :2]).abs().max() < 1.5                 # the same box: within a crop pixel or so
+    assert torch.equal(j2[..., 2], j[..., 2])
+
+
+def test_segmenter_box_crops_to_the_readings_and_moves_the_joints_with_them(monkeypatch):
+    import rgbddog.net.train as train_module
+    from rgbddog.data.targets import crop_transform
+    monkeypatch.setattr(train_module, "BOX_P", 1.0)
+    monkeypatch.setattr(train_module, "BOX_SHRINK_PX", 0.0)
+    S = 128
+    x, dog, tf = _cropped_dog(S, tail_read=False)
+    read = x[0, 1] > 0
+    ys, xs = torch.nonzero(read, as_tuple=True)
+    j = torch.zeros(1, 43, 3)
+    j[0, :, 0] = xs[::max(1, len(xs) // 43)][:43].float()              # joints on reading pixels
+    j[0, :, 1] = ys[::max(1, len(ys) // 43)][:43].float()
+    x2, j2 = segmenter_box(x, j, dog, torch.tensor([tf.a]), torch.Generator().manual_seed(0), 1.0)
+    # the readings now fill the box Algorithm 1 gives a mask of just them (the body, without the tail)
+    body = np.zeros((424, 512), bool)
+    body[200:240, 200:290] = True
+    want = crop_transform(body, S)
+    ys2, xs2 = torch.nonzero(x2[0, 1] > 0, as_tuple=True)
+    got_w = float(xs2.max() - xs2.min() + 1)
+    assert abs(got_w - want.a * 90) < 2.5 and got_w > (xs.max() - xs.min() + 1) + 5   # zoomed in
+    # each joint still lies on the reading it lay on (nearest resampling: the same value)
+    u, v = j2[0, :, 0].round().long(), j2[0, :, 1].round().long()
+    before = x[0, 0, j[0, :, 1].long(), j[0, :, 0].long()]
+    assert torch.allclose(x2[0, 0, v, u], before, atol=2 / S)
 
 
 def test_prepare_frame_keeps_the_floor_for_a_depth_only_model():

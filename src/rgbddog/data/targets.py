@@ -56,7 +56,13 @@ def crop_transform(mask: np.ndarray, size: int = 256, pad_ratio: float = 293 / 2
     ys, xs = np.nonzero(mask)
     if len(xs) == 0:
         raise InputError("empty dog mask: nothing to crop (is the dog in view, and the mask non-zero?)")
-    x0, x1, y0, y1 = xs.min(), xs.max(), ys.min(), ys.max()
+    return box_crop_transform(xs.min(), xs.max(), ys.min(), ys.max(), size, pad_ratio)
+
+
+def box_crop_transform(x0: float, x1: float, y0: float, y1: float, size: int = 256,
+                       pad_ratio: float = 293 / 256) -> CropTransform:
+    """Algorithm 1 from the mask's bounding box: first and last column x0, x1 and row y0, y1 (pixels,
+    inclusive; fractional boxes allowed, as training's `net.train.segmenter_box` uses)."""
     w, h = x1 - x0 + 1, y1 - y0 + 1
     side = max(w, h)
     # symmetric padding to a square, then scale to `size`, then pad to size*pad_ratio and scale back

@@ -17,7 +17,9 @@ one explicit loop).
 - Augmentation (batched, torch): scale/shift of the crop, left/right mirroring, depth noise and
   dropped pixels, one random occluding square; with `mask_augment` > 0, first the dog's mask degraded
   as segmenters make them (`degrade_masks`: eroded / dilated, holes, paws near the floor lost, a tail
-  tip or lower leg lost, a floor strip added).
+  tip or lower leg lost, a floor strip added); for a depth_only model instead the reference depth moved,
+  walls put behind the dog (`depth_only_augment`) and the crop placed by the box a depth segmenter
+  would find (`segmenter_box`).
 """
 from __future__ import annotations
 
@@ -36,8 +38,8 @@ import torch.nn.functional as F
 
 from ..body.skeleton import JOINT_INDEX, LEG_CHAINS, MIRROR, NUM_JOINTS, PARENTS
 from ..data.dataset import load_split
-from ..data.targets import (ROOT_RANGE_MM, CropTransform, depth_input, heatmaps, normalise_joints,
-                            reference_depth)
+from ..data.targets import (ROOT_RANGE_MM, CropTransform, box_crop_transform, depth_input, heatmaps,
+                            normalise_joints, reference_depth)
 from ..render.noise import KinectV2Noise
 from ..errors import InputError
 from ..files import pid_alive
@@ -444,6 +446,59 @@ def depth_only_augment(x: torch.Tensor, j: torch.Tensor, dog: torch.Tensor, gen:
     return x, j
 
 
+#: Given a depth_only sample whose mask is degraded (TrainConfig.mask_augment), the chance that its crop is
+#: also placed as a depth segmenter's mask would place it (`segmenter_box`), and how far (full-image pixels)
+#: each side of that box may come in beyond the dog's readings: a ragged border, paws within the noise of
+#: the floor. Why: the shards' crops come from the renderer's silhouette, unread pixels included; on the
+#: clutter scenes a small dog's unread tail moved the automatic box by ~12 of ~100 pixels and cost the
+#: depth_only network +9% (docs/network.md, "The crop box as a segmenter places it").
+BOX_P, BOX_SHRINK_PX = 0.5, 2.0
+#: A box that would zoom the crop in more than this is left alone: most of the dog then has no readings
+#: (an occluder, dropout), and a segmenter would have failed on it rather than cropped it
+BOX_MAX_ZOOM = 1.35
+
+
+def segmenter_box(x: torch.Tensor, j: torch.Tensor, dog: torch.Tensor, crop_a: torch.Tensor, gen: torch.Generator,
+                  p: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """depth_only inputs (B, 2, S, S), joints in input pixels (B, 43, 3), the dog's mask in the crop (B, S, S)
+    bool and the crops' scale a (B,: input pixels per full-image pixel) -> the same (new tensors) with, for
+    each sample with probability `p` * BOX_P, the crop moved to the box a depth segmenter would find: the
+    bounding box of the dog's readings only (a thin tail seen edge-on, the rim of a leg have none), each
+    side brought in by U(0, BOX_SHRINK_PX) full-image pixels (not when that zooms in by more than
+    BOX_MAX_ZOOM). The input is zoomed and shifted as Algorithm 1
+    (`data.targets.box_crop_transform`) crops from that box, the joints with it. Draws in a fixed order,
+    for every sample."""
+    B, _, S, _ = x.shape
+    u = lambda *shape: torch.rand(*shape, generator=gen)
+    on = (u(B) < p) & (u(B) < BOX_P)
+    shrink = u(B, 4) * BOX_SHRINK_PX * crop_a[:, None]          # crop pixels: x0, x1, y0, y1
+    seen = dog & (x[:, -1] > 0)
+    rows = [b for b in torch.nonzero(on).flatten().tolist() if seen[b].any()]
+    if not rows:
+        return x, j
+    scale, shift = torch.empty(len(rows)), torch.empty(len(rows), 2)
+    c = (S - 1) / 2.0
+    for r, b in enumerate(rows):
+        ys, xs = torch.nonzero(seen[b], as_tuple=True)
+        x0, x1 = float(xs.min()) + float(shrink[b, 0]), float(xs.max()) - float(shrink[b, 1])
+        y0, y1 = float(ys.min()) + float(shrink[b, 2]), float(ys.max()) - float(shrink[b, 3])
+        if x1 < x0:
+            x0 = x1 = 0.5 * (float(xs.min()) + float(xs.max()))
+        if y1 < y0:
+            y0 = y1 = 0.5 * (float(ys.min()) + float(ys.max()))
+        tf = box_crop_transform(x0, x1, y0, y1, S)                   # crop pixel -> new crop pixel
+        scale[r] = tf.a
+        shift[r, 0], shift[r, 1] = tf.bx + (tf.a - 1) * c, tf.by + (tf.a - 1) * c
+    ok = scale <= BOX_MAX_ZOOM
+    if not ok.any():
+        return x, j
+    idx, scale, shift = torch.as_tensor(rows)[ok], scale[ok], shift[ok]
+    x, j = x.clone(), j.clone()
+    x[idx] = zoom_crops(x[idx], scale, shift)
+    j[idx, :, :2] = (j[idx, :, :2] - c) * scale[:, None, None] + c + shift[:, None, :]
+    return x, j
+
+
 def _axial_sigma(depth_m: torch.Tensor) -> torch.Tensor:
     """The sensor's axial noise (m) at depth (m), facing the camera (render.noise.KinectV2Noise.sigma)."""
     return _SENSOR.axial_a + _SENSOR.axial_b * (depth_m - 0.5) ** 2
@@ -627,7 +682,9 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
         if cfg.augment or cfg.mask_augment > 0:
             gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step * world + rank)
             if cfg.mask_augment > 0 and mcfg.input == "depth_only":
-                x, j = depth_only_augment(x, j, train_set.geometry(idx).mask, gen, cfg.mask_augment, mcfg)
+                geom = train_set.geometry(idx)
+                x, j = depth_only_augment(x, j, geom.mask, gen, cfg.mask_augment, mcfg)
+                x, j = segmenter_box(x, j, geom.mask, geom.crop[:, 0], gen, cfg.mask_augment)
             elif cfg.mask_augment > 0:       # first, in the crop the shard's geometry describes
                 x, j = degrade_masks(x, j, train_set.geometry(idx), gen, cfg.mask_augment, mcfg)
             if cfg.augment:
