@@ -2,7 +2,7 @@
 optionally the pose error with automatic against true masks.
 
     .venv/bin/python benchmarks/bench_segment.py [--frames 30] [--scenes open,person] [--pose] [--degrade]
-                                                 [--no-roi] [--model FILE]
+                                                 [--split-box] [--no-roi] [--model FILE]
 
 Scenes (render.clutter.SCENES): walking dogs of six breeds with walls, a room corner, a fence, a chair
 and a box, a person walking past, a dog walking into and out of view; Kinect v2 noise. Each method
@@ -20,6 +20,9 @@ rgbddog.predict (refine none, the shipped network) with the auto masks against t
 both kept. --degrade: the true masks degraded in controlled ways through the same network (eroded or
 dilated by 1 pixel, only the pixels with a reading; auto's mask with the true 1-pixel border added, or
 with its readings only, i.e. the crop box from the readings): what the network is sensitive to.
+--split-box: with --pose, the crop's box from one mask and the network's pixels from the other (the box
+from the true masks and the pixels from auto's, and the other way round): which of the two an automatic
+mask's cost comes from (for a depth_only network the pixels only give the reference depth).
 """
 import argparse
 import time
@@ -89,6 +92,29 @@ def pa_mpjpe(scene, masks, use):
     return float(err.mean()), kept
 
 
+def pa_mpjpe_split(scene, box_masks, pix_masks, use):
+    """PA-MPJPE with the crop box from box_masks and everything else from pix_masks: `net.infer.prepare_frame`
+    is wrapped to place each frame's crop by the box mask of the frame whose pixel mask it is given."""
+    import rgbddog.net.infer as infer
+    from rgbddog.data.targets import crop_transform
+    box_of = {pix_masks[k].tobytes(): box_masks[k] for k in use}
+    original_prepare, original_transform = infer.prepare_frame, infer.crop_transform
+
+    def prepare(depth_m, mask, model):
+        box = box_of[np.asarray(mask).tobytes()]
+        infer.crop_transform = lambda _mask, S: crop_transform(box, S)
+        try:
+            return original_prepare(depth_m, mask, model)
+        finally:
+            infer.crop_transform = original_transform
+
+    infer.prepare_frame = prepare
+    try:
+        return pa_mpjpe(scene, pix_masks, use)[0]
+    finally:
+        infer.prepare_frame = original_prepare
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=30, help="frames per scene (evenly spread over the walk)")
@@ -96,6 +122,8 @@ def main():
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--pose", action="store_true", help="also PA-MPJPE with auto vs true masks (slower)")
     ap.add_argument("--degrade", action="store_true", help="with --pose: PA-MPJPE of degraded true masks")
+    ap.add_argument("--split-box", action="store_true",
+                    help="with --pose: the crop box from one mask, the pixels from the other")
     ap.add_argument("--model", default=None, help="with --pose: the network's weights (default: the shipped one)")
     ap.add_argument("--no-roi", action="store_true", help="search the whole frame every time")
     args = ap.parse_args()
@@ -132,6 +160,11 @@ def main():
             if args.degrade:
                 for what, m in degraded(scene, auto_masks).items():
                     e, _ = pa_mpjpe(scene, m, ka)
+                    print(f"    {what:<24} {e:.3f} ({100 * (e / e_true2 - 1):+.1f}%)", flush=True)
+            if args.split_box:
+                for what, box, pix in (("box true, pixels auto", true, auto_masks),
+                                       ("box auto, pixels true", auto_masks, true)):
+                    e = pa_mpjpe_split(scene, box, pix, ka)
                     print(f"    {what:<24} {e:.3f} ({100 * (e / e_true2 - 1):+.1f}%)", flush=True)
     print("\n| scene | " + " | ".join(args.methods.split(",")) + " |")
     print("|---|" + "---|" * len(args.methods.split(",")))
