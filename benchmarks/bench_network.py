@@ -68,7 +68,7 @@ def main():
     args = ap.parse_args()
     model = load_model(args.model)
     if args.test_data:
-        arrays = load_split(args.test_data, every=args.every, unmasked=model.cfg.input == "depth_only")
+        arrays = load_split(args.test_data, every=args.every, unmasked=model.cfg.sees_unmasked)
         dogs, motions = arrays["dog"].astype(str), arrays["motion"].astype(str)
         print(f"test set: {len(dogs)} samples, dogs {sorted(set(dogs))}, motions {sorted(set(motions))}")
         # (decoder, occluded, flip, scales, side check); `default` is predict's

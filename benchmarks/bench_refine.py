@@ -85,7 +85,7 @@ def main():
     model = load_model(args.model)
     prior = load_prior(args.prior)
     shape_model = ShapeModel.load(args.shape_model)
-    arrays = load_split(args.test_data, split=args.split, every=args.every, unmasked=model.cfg.input == "depth_only")
+    arrays = load_split(args.test_data, split=args.split, every=args.every, unmasked=model.cfg.sees_unmasked)
     seq = arrays["shard"] * 100 + arrays["camera"]
     order = np.lexsort((arrays["frame"], seq))               # sequences contiguous, frames in order
     arrays = {k: v[order] for k, v in arrays.items()}

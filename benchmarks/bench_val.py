@@ -26,7 +26,7 @@ def main():
     torch.set_num_threads(args.threads)
     for path in args.models:
         model = load_model(path)
-        arrays = load_split(args.data, "train", unmasked=model.cfg.input == "depth_only")
+        arrays = load_split(args.data, "train", unmasked=model.cfg.sees_unmasked)
         idx = validation_indices(arrays["shard"], args.val_every_kth_shard, args.val_samples, args.seed)
         val = prepare({k: v[idx] for k, v in arrays.items()}, model.cfg)
         r = validate(model, val, "cpu")

@@ -188,3 +188,62 @@ def test_a_depth_only_model_trains_from_a_masked_models_weights(unmasked_data, t
     # its checkpoint resumes as cpu_medium_depth and is refused as cpu_medium, naming the model
     with pytest.raises(InputError, match="use --model cpu_medium_depth to resume"):
         train(TrainConfig(out=str(tmp_path / "b"), model="cpu_medium", **(base | {"steps": 3})), log=lambda s: None)
+
+
+# ---------------------------------------------------------------- masked_and_full: both pairs
+
+def test_masked_and_full_holds_the_masked_pair_then_every_reading(unmasked_data):
+    arrays = load_split(unmasked_data, "train", unmasked=True)
+    both_cfg = HourglassConfig.named("cpu_medium_both")
+    assert both_cfg.in_channels == 4 and both_cfg.sees_unmasked
+    masked = prepare(arrays, HourglassConfig.named("cpu_medium"))
+    full = prepare(arrays, HourglassConfig.named("cpu_medium_depth"))
+    both = prepare(arrays, both_cfg)
+    assert np.array_equal(both.inputs[:, :2], masked.inputs) and np.array_equal(both.inputs[:, 2:], full.inputs)
+    assert np.array_equal(both.joints_in, masked.joints_in)
+    depth = np.full((424, 512), 3.0)
+    depth[200:240, 230:290] = 2.0
+    mask = np.zeros(depth.shape, bool)
+    mask[200:240, 230:290] = True
+    small = HourglassConfig.named("cpu_small")
+    xb, _, _ = prepare_frame(depth, mask, StackedHourglass(HourglassConfig(**(asdict(small) | {"input": "masked_and_full"}))))
+    xm, _, _ = prepare_frame(depth, mask, StackedHourglass(small))
+    xf, _, _ = prepare_frame(depth, mask, StackedHourglass(HourglassConfig(**(asdict(small) | {"input": "depth_only"}))))
+    assert np.array_equal(xb, np.concatenate([xm, xf]))
+
+
+def test_masked_and_full_starts_as_the_masked_model_and_trains_with_degraded_masks(unmasked_data, tmp_path):
+    from rgbddog.net.model import widen_state
+    small = HourglassConfig.named("cpu_small")
+    masked = StackedHourglass(small).eval()
+    both = StackedHourglass(HourglassConfig(**(asdict(small) | {"input": "masked_and_full"}))).eval()
+    both.load_state_dict(widen_state(masked.state_dict(), both))
+    x = torch.rand(2, 4, 128, 128)
+    with torch.no_grad():
+        assert torch.allclose(both(x)[-1], masked(x[:, :2])[-1], atol=1e-5)   # the new pair enters with zero weight
+    base = dict(data=str(unmasked_data), steps=2, batch_size=4, eval_every=2, val_every_kth_shard=2,
+                val_samples=8, warmup_steps=1)
+    first = train(TrainConfig(out=str(tmp_path / "a"), model="cpu_medium", **base), log=lambda s: None)
+    msgs = []
+    out = train(TrainConfig(out=str(tmp_path / "b"), model="cpu_medium_both", init_from=str(first),
+                            mask_augment=1.0, **base), log=msgs.append)
+    assert any("2 -> 4 input channels" in m for m in msgs)
+    assert load_model(out).cfg == HourglassConfig.named("cpu_medium_both")
+
+
+def test_degraded_masks_keep_both_pairs_on_one_reference(unmasked_data):
+    from rgbddog.net.train import degrade_masks
+    arrays = load_split(unmasked_data, "train", unmasked=True)
+    cfg = HourglassConfig.named("cpu_medium_both")
+    s = prepare(arrays, cfg)
+    idx = np.arange(min(8, len(s.inputs)))
+    x = torch.from_numpy(s.inputs[idx])
+    j = torch.from_numpy(s.joints_in[idx])
+    x2, j2 = degrade_masks(x, j, s.geometry(idx), torch.Generator().manual_seed(3), 1.0, cfg,
+                           chances={"erode": 1.0, "paws_on_floor": 1.0})
+    moved = (j2[..., 2] - j[..., 2]).abs().amax(1) > 0
+    assert moved.any()                                                  # the reference moved on some samples
+    kept = (x2[:, 1] > 0) & (x[:, 1] > 0) & (x2[:, 2].abs() < 1) & (x[:, 2].abs() < 1)
+    # a dog reading the mask kept has one depth in both pairs, coded from the same (new) reference
+    assert torch.allclose(x2[:, 0][kept], x2[:, 2][kept], atol=1e-5)
+    assert (x2[:, 1] <= x[:, 1]).all() and torch.equal(x2[:, 3], x[:, 3])   # only the mask lost pixels

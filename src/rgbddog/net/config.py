@@ -37,14 +37,24 @@ class HourglassConfig:
     offset_range_mm: float = 2000.0
     # what the network sees of the crop (net.infer.prepare_frame, net.train.prepare): "masked": the dog's
     # readings only (the mask cuts); "depth_only": every reading in the crop, floor and props too, the mask
-    # only placing the crop and the reference depth, so a segmenter's ragged border matters less
+    # only placing the crop and the reference depth, so a segmenter's ragged border matters less;
+    # "masked_and_full": both, four channels (the masked pair, then every reading's pair), so the mask is a
+    # hint the network may overrule where the readings show a leg it left out
     input: str = "masked"
 
-    INPUTS = ("masked", "depth_only")
+    INPUTS = ("masked", "depth_only", "masked_and_full")
 
     @property
     def in_channels(self) -> int:
-        return 1 if self.depth_coding == "paper" else 2
+        if self.depth_coding == "paper":
+            return 1
+        return 4 if self.input == "masked_and_full" else 2
+
+    @property
+    def sees_unmasked(self) -> bool:
+        """Whether the input holds readings the mask leaves out (needs shards with the crops before the
+        mask cut: "keep_unmasked")."""
+        return self.input in ("depth_only", "masked_and_full")
 
     @staticmethod
     def cpu_small() -> "HourglassConfig":
@@ -57,7 +67,8 @@ class HourglassConfig:
     def _configs() -> dict:
         medium = replace(HourglassConfig.cpu_small(), features=128)
         return {"paper": HourglassConfig(), "cpu_small": HourglassConfig.cpu_small(), "cpu_medium": medium,
-                "cpu_medium_depth": replace(medium, input="depth_only")}
+                "cpu_medium_depth": replace(medium, input="depth_only"),
+                "cpu_medium_both": replace(medium, input="masked_and_full")}
 
     @staticmethod
     def named(name: str) -> "HourglassConfig":
@@ -97,7 +108,7 @@ class TrainConfig:
     data: str = field(metadata={"help": "Dataset folder (rgbddog dataset generate)."})
     out: str = field(metadata={"help": "Run folder; rerun with the same folder to resume."})
     model: str = field(default="cpu_small", metadata={
-        "help": "Network: paper, cpu_small, cpu_medium or cpu_medium_depth (docs/network.md)."})
+        "help": "Network: paper, cpu_small, cpu_medium, cpu_medium_depth or cpu_medium_both (docs/network.md)."})
     steps: int = field(default=12000, metadata={"help": "Training steps (the length of the cosine schedule)."})
     batch_size: int = field(default=16, metadata={"help": "Samples per step (per process under torchrun)."})
     lr: float = field(default=1e-3, metadata={

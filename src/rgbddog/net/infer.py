@@ -158,10 +158,11 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
     crop_d = crop_image(depth_m, mask, tf)
     crop_m = crop_image(mask.astype(float), mask, tf) > 0
     ref = reference_depth(crop_d, crop_m)
-    if model.cfg.input == "depth_only":          # every reading in the crop: the mask placed it and gave ref
-        crop_d = crop_image(depth_m, np.ones(mask.shape, bool), tf)
-        crop_m = crop_d > 0
     x = depth_input(crop_d, crop_m, model.cfg.depth_coding, model.cfg.offset_range_mm, ref_depth_m=ref)
+    if model.cfg.sees_unmasked:                  # every reading in the crop: the mask placed it and gave ref
+        full_d = crop_image(depth_m, np.ones(mask.shape, bool), tf)
+        x_full = depth_input(full_d, full_d > 0, model.cfg.depth_coding, model.cfg.offset_range_mm, ref_depth_m=ref)
+        x = x_full if model.cfg.input == "depth_only" else np.concatenate([x, x_full])
     return x, tf, ref
 
 

@@ -159,7 +159,7 @@ def _checked_config(cfg: dict) -> HourglassConfig:
             raise ValueError(f"config {name}={v!r} is outside {lo}..{hi}")
     if c.features % 4 or c.input_size % 2 ** (c.depth + 2) or c.out_maps != 3 * 43 or \
             c.depth_coding not in ("paper", "relative") or not 0 < float(c.offset_range_mm) < 1e6 or \
-            c.input not in HourglassConfig.INPUTS or (c.input == "depth_only" and c.depth_coding != "relative"):
+            c.input not in HourglassConfig.INPUTS or (c.input != "masked" and c.depth_coding != "relative"):
         raise ValueError(f"config {cfg} is not a valid rgbddog architecture")
     return c
 

@@ -83,9 +83,8 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
     if S != mcfg.input_size:
         raise InputError(f"dataset crops are {S}x{S} but the model takes {mcfg.input_size}: "
                          "set crop_size in the dataset config to the model's input_size")
-    depth_only = mcfg.input == "depth_only"     # every reading of the crop in; the mask gave the crop and ref
-    if depth_only and "depth_full" not in arrays:
-        raise InputError("a depth_only model needs the crops before the mask cut, which this dataset does not "
+    if mcfg.sees_unmasked and "depth_full" not in arrays:    # every reading of the crop in
+        raise InputError(f"a {mcfg.input} model needs the crops before the mask cut, which this dataset does not "
                          "keep: generate one with \"keep_unmasked\": true in its config")
     n = len(arrays["depth"])
     ref = np.empty(n)
@@ -95,10 +94,12 @@ def prepare(arrays: dict, mcfg: HourglassConfig) -> Samples:
         depth_m, mask = arrays["depth"][part].astype(np.float32) / 1000.0, arrays["mask"][part]
         ref[part] = [reference_depth(d, m) if (m & (d > 0)).any() else jc for d, m, jc in
                      zip(depth_m, mask, arrays["joints_cam"][part, 0, 2])]
-        if depth_only:
-            depth_m = arrays["depth_full"][part].astype(np.float32) / 1000.0
-            mask = depth_m > 0
-        inputs[part] = depth_input(depth_m, mask, mcfg.depth_coding, mcfg.offset_range_mm, ref_depth_m=ref[part])
+        pairs = [] if mcfg.input == "depth_only" else [(depth_m, mask)]
+        if mcfg.sees_unmasked:
+            full_m = arrays["depth_full"][part].astype(np.float32) / 1000.0
+            pairs.append((full_m, full_m > 0))
+        inputs[part] = np.concatenate([depth_input(d, m, mcfg.depth_coding, mcfg.offset_range_mm, ref_depth_m=ref[part])
+                                       for d, m in pairs], axis=1)
     joints_in = np.empty((n, 43, 3), np.float32)
     for i in range(n):
         tf = CropTransform(*arrays["crop"][i], S)
@@ -128,7 +129,9 @@ def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
     j = torch.where(flip[:, None, None], jm, j)
     # depth noise on the dog, dropped pixels, and one occluding square (all channels zero = no reading)
     noise = torch.randn(B, 1, S, S, generator=gen) * (0.01 * u(B))[:, None, None, None]
-    x[:, :1] = torch.where(x[:, -1:] > 0, x[:, :1] + noise, x[:, :1])
+    for d in range(0, C, 2):           # each depth channel where its reading channel (or itself: paper) says
+        flag = x[:, min(d + 1, C - 1)][:, None]
+        x[:, d:d + 1] = torch.where(flag > 0, x[:, d:d + 1] + noise, x[:, d:d + 1])
     keep = (u(B, 1, S, S) > 0.05 * u(B)[:, None, None, None]).float()
     side = (0.1 + 0.3 * u(B)) * S * (u(B) < 0.5)
     x0, y0 = u(B) * S, u(B) * S
@@ -304,7 +307,8 @@ def degrade_masks(x: torch.Tensor, j: torch.Tensor, geom: CropGeometry, gen: tor
     pick = {k: v[sel] for k, v in pick.items()}
     px = geom.crop[sel, 0]                                             # input pixels per full-image pixel
     xs = x[sel]
-    valid = xs[:, -1] > 0                                              # the readings (mask channel, or depth > 0)
+    mc = 1 if C > 1 else 0                                             # the mask channel (paper: depth > 0)
+    valid = xs[:, mc] > 0                                              # the readings (mask channel, or depth > 0)
     true_mask = geom.mask[sel] if geom.mask is not None else valid
     ref0 = geom.ref_depth[sel]
     depth = _decode(xs[:, 0], ref0, mcfg)
@@ -392,7 +396,11 @@ def degrade_masks(x: torch.Tensor, j: torch.Tensor, geom: CropGeometry, gen: tor
         j[sel, :, 2] += ((ref0[rows] - ref) / (mcfg.offset_range_mm / 1000.0) * ((S - 1) / 2))[:, None]
     x[sel, 0] = torch.where(new_valid, _code(depth, ref, mcfg), torch.zeros_like(depth))
     if C > 1:
-        x[sel, -1] = new_valid.float()
+        x[sel, 1] = new_valid.float()
+    if C == 4:                     # masked_and_full: every reading's depth is coded from the new reference too
+        full, read = x[sel, 2], x[sel, 3] > 0
+        moved = (full + ((ref0[rows] - ref) / (mcfg.offset_range_mm / 1000.0))[:, None, None]).clamp(-1, 1)
+        x[sel, 2] = torch.where(read & (full.abs() < 1), moved, full)
     return x, j
 
 
@@ -408,18 +416,19 @@ WALL_P, WALL_BEHIND_M, WALL_TILT, WALL_CLEAR = 0.5, (0.1, 1.2), 0.6, 0.05
 
 
 def depth_only_augment(x: torch.Tensor, j: torch.Tensor, dog: torch.Tensor, gen: torch.Generator, p: float,
-                       mcfg: HourglassConfig) -> tuple[torch.Tensor, torch.Tensor]:
+                       mcfg: HourglassConfig, ref_jitter: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
     """depth_only inputs (B, 2, S, S), joints in input pixels (B, 43, 3) and the dog's mask in the crop
     (B, S, S) bool -> the same inputs and joints (new tensors) with, for each sample with probability `p`:
     the reference depth moved by N(0, REF_JITTER_M) m (the depth channel and the joints' depth coordinate
     together; readings clipped at +-1 stay clipped); and then, with probability WALL_P, a wall or a corner
     behind the dog (a pixel takes the nearer of its reading and the planes'; the planes stay behind the
-    dog, so the dog is not touched). Draws in a fixed order, for every sample."""
+    dog, so the dog is not touched). Draws in a fixed order, for every sample. ref_jitter=False: walls
+    only (a masked_and_full model's every-reading pair, whose reference `degrade_masks` moves)."""
     B, _, S, _ = x.shape
     u = lambda *shape: torch.rand(*shape, generator=gen)
     r = mcfg.offset_range_mm / 1000.0
     on = u(B) < p
-    delta = torch.randn(B, generator=gen) * REF_JITTER_M * on / r
+    delta = torch.randn(B, generator=gen) * REF_JITTER_M * on / r * float(ref_jitter)
     wall_on = on & (u(B) < WALL_P)
     corner = u(B) < 0.5
     behind = (WALL_BEHIND_M[0] + (WALL_BEHIND_M[1] - WALL_BEHIND_M[0]) * u(B, 2)) / r
@@ -585,7 +594,7 @@ def _read_checkpoint(path: Path, cfg: TrainConfig, mcfg: HourglassConfig) -> dic
 def _load_data(cfg: TrainConfig, mcfg: HourglassConfig, rank: int, log):
     """The training split of cfg.data, less every k-th shard (validation), prepared for the model."""
     t_load = time.time()
-    arrays = load_split(cfg.data, "train", unmasked=mcfg.input == "depth_only")
+    arrays = load_split(cfg.data, "train", unmasked=mcfg.sees_unmasked)
     if cfg.mask_augment > 0 and "R" not in arrays:       # the floor, for degrade_masks
         arrays |= _camera_poses(cfg.data, arrays["shard"])
         if "R" not in arrays and rank == 0:
@@ -648,18 +657,20 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
             log(f"resumed from {ckpt_path} at step {step} ({elapsed / 3600:.2f} h trained)")
     elif cfg.init_from:
         start = load_model(cfg.init_from)
-        # the same weights' shapes whatever the input (masked or depth_only: two channels either way)
-        widen = replace(start.cfg, input=mcfg.input) != mcfg
-        if widen and not (replace(start.cfg, features=mcfg.features, input=mcfg.input) == mcfg
-                          and mcfg.features > start.cfg.features):
+        # the same weights' shapes whatever the input (masked or depth_only: two channels either way); to
+        # masked_and_full the two new channels enter with zero weights (widen_state): the same maps at first
+        same_layout = replace(start.cfg, features=mcfg.features, input=mcfg.input) == mcfg
+        if not same_layout or mcfg.features < start.cfg.features or mcfg.in_channels < start.cfg.in_channels:
             raise InputError(f"--init-from '{cfg.init_from}' is a different model config than '{cfg.model}' "
                              "(only a wider version of the same config, or the same with another input, can "
                              "start from it)")
         # a wider model starts with the same maps (model.widen_state)
+        widen = mcfg.features > start.cfg.features or mcfg.in_channels > start.cfg.in_channels
         model.load_state_dict(widen_state(start.state_dict(), model) if widen else start.state_dict())
         if rank == 0:
             log(f"starting from the weights of {cfg.init_from}"
-                + (f" (widened {start.cfg.features} -> {mcfg.features} features)" if widen else ""))
+                + (f" (widened {start.cfg.features} -> {mcfg.features} features, {start.cfg.in_channels} -> "
+                   f"{mcfg.in_channels} input channels)" if widen else ""))
     ddp_model = model
     if world > 1:
         ddp_model = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device] if "cuda" in device else None)
@@ -685,6 +696,14 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
                 geom = train_set.geometry(idx)
                 x, j = depth_only_augment(x, j, geom.mask, gen, cfg.mask_augment, mcfg)
                 x, j = segmenter_box(x, j, geom.mask, geom.crop[:, 0], gen, cfg.mask_augment)
+            elif cfg.mask_augment > 0 and mcfg.input == "masked_and_full":
+                # the mask degraded (the masked pair), walls behind (the every-reading pair), and the
+                # crop placed by the degraded mask's box, all in the crop the shard's geometry describes
+                geom = train_set.geometry(idx)
+                x, j = degrade_masks(x, j, geom, gen, cfg.mask_augment, mcfg)
+                full, j = depth_only_augment(x[:, 2:], j, geom.mask, gen, cfg.mask_augment, mcfg, ref_jitter=False)
+                x = torch.cat([x[:, :2], full], 1)
+                x, j = segmenter_box(x, j, x[:, 1] > 0, geom.crop[:, 0], gen, cfg.mask_augment)
             elif cfg.mask_augment > 0:       # first, in the crop the shard's geometry describes
                 x, j = degrade_masks(x, j, train_set.geometry(idx), gen, cfg.mask_augment, mcfg)
             if cfg.augment:
