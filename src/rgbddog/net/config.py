@@ -134,7 +134,8 @@ class TrainConfig:
         "help": "Probability (0-1) that a sample's mask is degraded as segmenters make them: eroded or dilated "
                 "1-2 px, holes, paw pixels near the floor lost, a tail tip or lower leg lost, a strip of floor "
                 "added (0 = the renderer's exact masks). For a depth_only model (the mask only places the crop): "
-                "the reference depth moved by ~3 cm with this probability."})
+                "the reference depth moved by ~3 cm with this probability. Either way, for a model that sees "
+                "every reading, also walls behind the dog and the crop placed by a segmenter's box."})
     coord_weight: float = field(default=0.0, metadata={
         "help": "> 0: add this x the local soft-argmax L1 (map pixels) to the heatmap MSE (0 = the paper's loss)."})
     init_from: str = field(default="", metadata={
