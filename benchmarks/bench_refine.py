@@ -57,7 +57,11 @@ VARIANTS = ("prior", "prior:known", "prior:t", "prior:warm", "prior:warm+t", "pr
 def network(model, arrays, occluded, flip=True, scales=DEFAULT_SCALES):
     j_in, score, s, inputs = network_joints(model, arrays, occluded, flip=flip, scales=scales)
     cam, uv, _ = camera_joints(j_in, score, s.crop, s.ref_depth, s.intrinsics, model.cfg)  # predict's default
-    mask = inputs[:, -1] > 0                       # the occluder removes depth pixels too
+    # the dog's readings in the crop (the occluder removes depth pixels too): the mask channel; a depth_only
+    # input has none (its second channel is every reading, floor too), so the renderer's mask and the readings
+    mask = inputs[:, 1 if model.cfg.in_channels > 1 else 0] > 0
+    if model.cfg.input == "depth_only":
+        mask &= np.unpackbits(s.mask_bits, axis=-1, count=inputs.shape[-1]).astype(bool)
     return cam, uv, mask, s
 
 
