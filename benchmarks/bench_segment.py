@@ -101,7 +101,10 @@ def pa_mpjpe_split(scene, box_masks, pix_masks, use):
     original_prepare, original_transform = infer.prepare_frame, infer.crop_transform
 
     def prepare(depth_m, mask, model):
-        box = box_of[np.asarray(mask).tobytes()]
+        mask = np.asarray(mask, bool)
+        box = box_of.get(mask.tobytes())
+        if box is None:                # predict changed the mask (e.g. cut at the image's edge): the nearest
+            box = max((box_masks[k] for k in use), key=lambda b: (b & mask).sum() / max(1, (b | mask).sum()))
         infer.crop_transform = lambda _mask, S: crop_transform(box, S)
         try:
             return original_prepare(depth_m, mask, model)
