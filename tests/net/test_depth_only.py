@@ -176,13 +176,20 @@ def test_prepare_frame_keeps_the_floor_for_a_depth_only_model():
     assert np.allclose(xf[0][xm[1] == 0], 1.0)                         # 1 m behind the dog: the coding's edge
 
 
-def test_a_depth_only_model_trains_from_a_masked_models_weights(unmasked_data, tmp_path):
+def _from_a_masked_run(unmasked_data, tmp_path, model: str, mask_augment: float):
+    """Two tiny runs: cpu_medium for 2 steps (RUN a), then `model` from its weights (RUN b) ->
+    (b's weights, b's log lines, the runs' shared options)."""
     base = dict(data=str(unmasked_data), steps=2, batch_size=4, eval_every=2, val_every_kth_shard=2,
                 val_samples=8, warmup_steps=1)
     first = train(TrainConfig(out=str(tmp_path / "a"), model="cpu_medium", **base), log=lambda s: None)
     msgs = []
-    out = train(TrainConfig(out=str(tmp_path / "b"), model="cpu_medium_depth", init_from=str(first),
-                            mask_augment=0.5, **base), log=msgs.append)
+    out = train(TrainConfig(out=str(tmp_path / "b"), model=model, init_from=str(first),
+                            mask_augment=mask_augment, **base), log=msgs.append)
+    return out, msgs, base
+
+
+def test_a_depth_only_model_trains_from_a_masked_models_weights(unmasked_data, tmp_path):
+    out, msgs, base = _from_a_masked_run(unmasked_data, tmp_path, "cpu_medium_depth", 0.5)
     assert any("starting from the weights" in m and "widened" not in m for m in msgs)
     assert load_model(out).cfg == HourglassConfig.named("cpu_medium_depth")
     # its checkpoint resumes as cpu_medium_depth and is refused as cpu_medium, naming the model
@@ -221,12 +228,7 @@ def test_masked_and_full_starts_as_the_masked_model_and_trains_with_degraded_mas
     x = torch.rand(2, 4, 128, 128)
     with torch.no_grad():
         assert torch.allclose(both(x)[-1], masked(x[:, :2])[-1], atol=1e-5)   # the new pair enters with zero weight
-    base = dict(data=str(unmasked_data), steps=2, batch_size=4, eval_every=2, val_every_kth_shard=2,
-                val_samples=8, warmup_steps=1)
-    first = train(TrainConfig(out=str(tmp_path / "a"), model="cpu_medium", **base), log=lambda s: None)
-    msgs = []
-    out = train(TrainConfig(out=str(tmp_path / "b"), model="cpu_medium_both", init_from=str(first),
-                            mask_augment=1.0, **base), log=msgs.append)
+    out, msgs, _ = _from_a_masked_run(unmasked_data, tmp_path, "cpu_medium_both", 1.0)
     assert any("2 -> 4 input channels" in m for m in msgs)
     assert load_model(out).cfg == HourglassConfig.named("cpu_medium_both")
 

@@ -158,11 +158,12 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
     crop_d = crop_image(depth_m, mask, tf)
     crop_m = crop_image(mask.astype(float), mask, tf) > 0
     ref = reference_depth(crop_d, crop_m)
-    x = depth_input(crop_d, crop_m, model.cfg.depth_coding, model.cfg.offset_range_mm, ref_depth_m=ref)
+    pairs = [] if model.cfg.input == "depth_only" else [(crop_d, crop_m)]
     if model.cfg.sees_unmasked:                  # every reading in the crop: the mask placed it and gave ref
         full_d = crop_image(depth_m, np.ones(mask.shape, bool), tf)
-        x_full = depth_input(full_d, full_d > 0, model.cfg.depth_coding, model.cfg.offset_range_mm, ref_depth_m=ref)
-        x = x_full if model.cfg.input == "depth_only" else np.concatenate([x, x_full])
+        pairs.append((full_d, full_d > 0))
+    x = np.concatenate([depth_input(d, m, model.cfg.depth_coding, model.cfg.offset_range_mm, ref_depth_m=ref)
+                        for d, m in pairs])
     return x, tf, ref
 
 
