@@ -210,3 +210,27 @@ def test_bits_near_the_dog_join_it_and_far_ones_do_not():
     dog_pts = np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1)
     pix, pts = _near_bits(lab, np.array([2, 3]), order, starts, Df, Rf, dog_pts)
     assert sorted(lab.reshape(-1)[pix].tolist()) == [2, 2] and FRAGMENT < 13 * 0.008
+
+
+def test_a_far_leg_behind_the_near_ones_joins_the_dog_a_lone_pixel_or_a_bit_beside_it_does_not():
+    """`_near_bits` with a floor: a bit of 2+ pixels 5-12 cm from the dog joins it when it stands over the
+    dog's footprint, extended on the far side (a far leg seen between the near ones); a single pixel there
+    (a mixed pixel) and a bit beside the dog do not."""
+    from rgbddog.segment.segmenter import FAR_FRAGMENT, FRAGMENT, _group, _near_bits
+    floor = (np.array([0.0, -1.0, 0.0]), 0.5)              # camera 0.5 m above the floor, looking along it
+    lab = np.zeros((10, 40), np.int32)
+    lab[2:8, 2:12] = 1                                    # the dog
+    lab[7, 5:7] = 2                                       # a far leg: 2 pixels, 8 cm behind
+    lab[7, 9] = 3                                         # one pixel, 8 cm behind
+    lab[7, 18:20] = 4                                     # 2 pixels beside the dog (10 cm from it), 8 cm behind
+    depth = np.full(lab.shape, 2.0)
+    depth[lab >= 2] = 2.08
+    rays = np.stack(np.meshgrid(np.arange(40) * 0.004, 0.1 + np.arange(10) * 0.004), -1)   # heights 0.36-0.40 m
+    order, starts = _group(lab, 4)
+    Df, Rf = depth.reshape(-1), rays.reshape(-1, 2)
+    on = order[starts[1]:starts[2]]
+    dog_pts = np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1)
+    pix, _ = _near_bits(lab, np.array([2, 3, 4]), order, starts, Df, Rf, dog_pts, floor)
+    assert sorted(lab.reshape(-1)[pix].tolist()) == [2, 2] and FRAGMENT < 0.08 < FAR_FRAGMENT
+    pix, _ = _near_bits(lab, np.array([2, 3, 4]), order, starts, Df, Rf, dog_pts)       # no floor: the same
+    assert sorted(lab.reshape(-1)[pix].tolist()) == [2, 2]

@@ -54,7 +54,9 @@ MIN_AREA = 0.004                       # m^2 of visible surface (6 x 6 cm): smal
 JOIN = 0.12                            # m: pieces closer than this in 3D (occlusion splits) are one dog,
 JOIN_SHARE = 0.25                      # or closer than this share of the dog's length (a big dog's far
                                        # legs stand 15-25 cm behind its near ones)
-FRAGMENT = 0.05                        # m: bits of the dog's thin parts (under MIN_AREA / 4) this close join it
+FRAGMENT = 0.05                        # m: bits of the dog's thin parts (under MIN_AREA / 4) this close join it,
+FAR_FRAGMENT, FAR_BIT_PX = 0.12, 2     # and bits of 2+ pixels this close that lie in its footprint (a far leg
+                                       # seen between the near ones stands 5-12 cm behind them)
 GROW_LIMIT = 1.5                       # growing may add at most half the dog's pixels again
 # large planes
 PLANE_MIN_EXTENT = 0.9                 # m, both ways: wider than any flat patch of a dog
@@ -653,7 +655,8 @@ class Segmenter:
         m = np.zeros(D.shape, bool)
         m.reshape(-1)[dog.pix] = True
         if mode != "continuity":
-            m = _grown(D, rays, valid, m, planes, self.cam.fx, self.cam.fy, cut_border=(r0 > 0, r1 < H, c0 > 0, c1 < W))
+            m = _grown(D, rays, valid, m, planes, self.cam.fx, self.cam.fy, cut_border=(r0 > 0, r1 < H, c0 > 0, c1 < W),
+                       floor=floor)
             if m is None:
                 return None
         full = np.zeros((H, W), bool)
@@ -757,7 +760,7 @@ class Segmenter:
         """The dog with the pieces too small to be candidates (under MIN_AREA / 4) that lie within FRAGMENT
         of it in 3D: a thin tail or lower leg that the depth noise at its silhouette broke into bits."""
         small = np.flatnonzero((areas < MIN_AREA / 4) & ~cut[1:]) + 1
-        pix, pts = _near_bits(lab, small, order, starts, Df, Rf, dog.pts)
+        pix, pts = _near_bits(lab, small, order, starts, Df, Rf, dog.pts, floor)
         if len(pix) == 0:
             return dog
         bits = object.__new__(_Piece)
@@ -769,33 +772,62 @@ class Segmenter:
         return m
 
 
-def _near_bits(lab, ids, order, starts, Df, Rf, dog_pts):
+def _near_bits(lab, ids, order, starts, Df, Rf, dog_pts, floor=None):
     """The pixels of the pieces `ids` (labels of lab, grouped by `_group` as order, starts) of which some
-    point lies within FRAGMENT of the dog's points (N, 3) -> (flat indices (M,), points (M, 3)). Df (h*w,)
-    depth, Rf (h*w, 2) rays of the crop."""
+    point lies within FRAGMENT of the dog's points (N, 3), or, for pieces of FAR_BIT_PX pixels or more,
+    within FAR_FRAGMENT while every point of the piece lies in the dog's footprint (`_in_footprint`: a far
+    leg seen between the near ones, split from the body by the near leg; a single pixel that far is a
+    mixed pixel) -> (flat indices (M,), points (M, 3)). Df (h*w,) depth, Rf (h*w, 2) rays of the crop;
+    floor (n, d) or None."""
     if len(ids) == 0:
         return np.zeros(0, int), np.zeros((0, 3))
     pix = np.concatenate([order[starts[k]:starts[k + 1]] for k in ids])
     z = Df[pix]
     pts = np.concatenate([Rf[pix] * z[:, None], z[:, None]], 1)
-    near = np.all((pts > dog_pts.min(0) - FRAGMENT) & (pts < dog_pts.max(0) + FRAGMENT), 1)
+    which = lab.reshape(-1)[pix]
+    outside = np.bincount(which, weights=~_in_footprint(pts, dog_pts, floor), minlength=len(starts))
+    size = np.bincount(which, minlength=len(starts))
+    near = np.all((pts > dog_pts.min(0) - FAR_FRAGMENT) & (pts < dog_pts.max(0) + FAR_FRAGMENT), 1)
     if not near.any():
         return np.zeros(0, int), np.zeros((0, 3))
-    pix, pts = pix[near], pts[near]
+    pix, pts, which = pix[near], pts[near], which[near]
     dist = cKDTree(_subsample(dog_pts, JOIN_POINTS)).query(pts, k=1)[0]
-    which = lab.reshape(-1)[pix]
     closest = np.full(len(starts), np.inf)
     np.minimum.at(closest, which, dist)
-    take = closest[which] < FRAGMENT
+    take_piece = (closest < FRAGMENT) | ((closest < FAR_FRAGMENT) & (size >= FAR_BIT_PX) & (outside == 0))
+    take = take_piece[which]
     return pix[take], pts[take]
 
 
-def _grown(depth_m, rays, valid, dog, planes, fx: float, fy: float, cut_border=(False, False, False, False)):
+def _in_footprint(pts, dog_pts, floor) -> np.ndarray:
+    """(N,) bool: points (N, 3) over the dog's footprint on the floor as the camera sees it, and not above
+    its top: its extent sideways and in depth along the floor, grown by FRAGMENT, and by FAR_FRAGMENT more
+    on its far side (which the camera does not see); without a floor, its 3D box grown the same way (the
+    camera's z as depth)."""
+    if floor is None:
+        lo, hi = dog_pts.min(0) - FRAGMENT, dog_pts.max(0) + FRAGMENT
+        hi[2] += FAR_FRAGMENT
+        return np.all((pts > lo) & (pts < hi), 1)
+    n, d = floor
+    ahead = np.array([0.0, 0.0, 1.0]) - n[2] * n          # the optical axis along the floor
+    if np.linalg.norm(ahead) < 0.2:                        # looking almost straight down: no far side
+        basis, far = _plane_basis(n), 0.0
+    else:
+        ahead /= np.linalg.norm(ahead)
+        basis, far = np.stack([np.cross(n, ahead), ahead]), FAR_FRAGMENT
+    q, q_dog = pts @ basis.T, dog_pts @ basis.T
+    lo, hi = q_dog.min(0) - FRAGMENT, q_dog.max(0) + FRAGMENT
+    hi[1] += far
+    return np.all((q > lo) & (q < hi), 1) & (pts @ n + d <= (dog_pts @ n + d).max())
+
+
+def _grown(depth_m, rays, valid, dog, planes, fx: float, fy: float, cut_border=(False, False, False, False),
+           floor=None):
     """The dog's mask grown into readings the background test left out (a leg near the floor, seen in
     front of the floor just behind it; the paws, nearer the floor than `plane_margin`) that join it
     across small depth steps and lie more than `grow_margin` off every large plane; unchanged when
     growing would add more than GROW_LIMIT - 1 of its pixels (it ran into the scene); and the bits (under
-    MIN_AREA / 4) of such readings within FRAGMENT of it in 3D (`_near_bits`). On a crop of the
+    MIN_AREA / 4) of such readings near it in 3D (`_near_bits`; floor (n, d) or None). On a crop of the
     frame, cut_border (top, bottom, left, right) says which sides are cut from the frame: growth that
     reaches one of them -> None (it may go on outside)."""
     cand = _off_planes(depth_m, rays, valid, planes, grow_margin(depth_m))
@@ -813,7 +845,7 @@ def _grown(depth_m, rays, valid, dog, planes, fx: float, fy: float, cut_border=(
         on = np.flatnonzero(grown.reshape(-1))
         small = np.flatnonzero(~take & (areas < MIN_AREA / 4))
         pix, _ = _near_bits(lab, small[small > 0], order, starts, Df, Rf,
-                            np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1))
+                            np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1), floor)
         grown.reshape(-1)[pix] = True
     for side, cut in zip((grown[0], grown[-1], grown[:, 0], grown[:, -1]), cut_border):
         if cut and side.any():
