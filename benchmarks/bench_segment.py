@@ -16,8 +16,9 @@ mask but no dog; ms per frame (wall clock) and CPU ms per frame (process time: w
 does not inflate), after one warm-up frame (numba's compiled kernels load once per process); for auto,
 the whole-frame and region searches and the plane fits. --no-roi: every frame searched whole
 (`Segmenter(..., roi=False)`), for comparison. --pose: PA-MPJPE (head units, all joints) of
-rgbddog.predict (refine none, the shipped network) with the auto masks against the true masks, frames
-both kept. --degrade: the true masks degraded in controlled ways through the same network (eroded or
+rgbddog.predict (refine none, the shipped network) finding the masks itself (segment auto, the crop's
+box grown to a first pass's joints: PredictConfig.grow_box; --no-grow-box: not) against the true masks
+given, frames both kept. --degrade: the true masks degraded in controlled ways through the same network (eroded or
 dilated by 1 pixel, only the pixels with a reading; auto's mask with the true 1-pixel border added, or
 with its readings only, i.e. the crop box from the readings): what the network is sensitive to.
 --split-box: with --pose, the crop's box from one mask and the network's pixels from the other (the box
@@ -77,12 +78,15 @@ def score(masks, scene):
 
 
 MODEL = None          # --model: the network's weights (None: the shipped one)
+GROW_BOX = True       # --no-grow-box: predict's crop box from the found mask alone
 
 
 def pa_mpjpe(scene, masks, use):
+    """masks None: predict finds them itself (segment auto), as a user's run without masks does."""
     from rgbddog import predict
     from rgbddog.eval.metrics import joint_errors_3d
-    pred = predict(scene["depth"].astype(np.float32), scene["cam"], masks=masks, refine="none", model=MODEL)
+    pred = predict(scene["depth"].astype(np.float32), scene["cam"], masks=masks, refine="none", model=MODEL,
+                   grow_box=GROW_BOX)
     frames = list(pred.frames)
     pos = [frames.index(k) for k in use if k in frames]
     kept = [k for k in use if k in frames]
@@ -129,9 +133,11 @@ def main():
                     help="with --pose: the crop box from one mask, the pixels from the other")
     ap.add_argument("--model", default=None, help="with --pose: the network's weights (default: the shipped one)")
     ap.add_argument("--no-roi", action="store_true", help="search the whole frame every time")
+    ap.add_argument("--no-grow-box", action="store_true",
+                    help="with --pose: predict's crop box from the found mask alone (PredictConfig.grow_box off)")
     args = ap.parse_args()
-    global MODEL
-    MODEL = args.model
+    global MODEL, GROW_BOX
+    MODEL, GROW_BOX = args.model, not args.no_grow_box
     t_all = time.time()
     rows, pose_rows = [], []
     for name in args.scenes.split(","):
@@ -155,7 +161,7 @@ def main():
             true = scene["masks"]
             use = [k for k in range(len(true)) if true[k].sum() >= MIN_DOG_PX and auto_masks[k].any()]
             e_true, kt = pa_mpjpe(scene, true, use)
-            e_auto, ka = pa_mpjpe(scene, auto_masks, kt)
+            e_auto, ka = pa_mpjpe(scene, None, kt)         # predict's own auto masks (the same segmenter)
             e_true2, _ = pa_mpjpe(scene, true, ka) if ka != kt else (e_true, kt)
             pose_rows.append((name, e_true2, e_auto, len(ka)))
             print(f"  PA-MPJPE (head units): true masks {e_true2:.3f}, auto masks {e_auto:.3f} "

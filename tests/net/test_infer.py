@@ -56,3 +56,44 @@ def test_zoom_moves_a_pixel_as_documented():
         r, col = torch.nonzero(z[0, 0] > 0).float().mean(0)
         want = (np.array([40.0, 50.0]) - c) * scale + c + shift
         assert np.abs(np.array([float(col), float(r)]) - want).max() < 1.0
+
+
+# ---------------------------------------------------------------- the crop's box grown to a first pass's joints
+
+def test_grown_box_takes_in_the_joints_never_shrinks_and_stays_in_the_image():
+    from rgbddog.net.infer import grown_boxes
+    mask = np.zeros((100, 120), bool)
+    mask[40:60, 30:80] = True                                   # box x 30..79, y 40..59
+    uv = np.full((2, 43, 2), 50.0)
+    uv[0, 0] = (20.5, 45.0)                                     # a tail tip left of the mask
+    uv[1, 0] = (-15.0, 130.0)                                   # a joint outside the image
+    boxes = grown_boxes([mask, mask], uv, 120, 100)
+    assert np.allclose(boxes[0], (20.5, 79, 40, 59))
+    assert np.allclose(boxes[1], (0, 79, 40, 99))
+
+
+def test_predict_frames_grows_only_the_frames_asked_and_crops_them_from_the_grown_box():
+    from rgbddog.camera import Intrinsics
+    from rgbddog.net.config import HourglassConfig
+    from rgbddog.net.infer import camera_joints, grown_boxes, predict_frames, prepare_frame
+    from rgbddog.net.model import StackedHourglass
+    torch.manual_seed(0)
+    model = StackedHourglass(HourglassConfig.named("cpu_small")).eval()
+    cam = Intrinsics(width=512, height=424, fx=365.0, fy=365.0, cx=256.0, cy=212.0)
+    depth = np.full((424, 512), 3.0)
+    depth[200:240, 230:290] = 2.0
+    mask = np.zeros(depth.shape, bool)
+    mask[200:240, 240:290] = True                               # misses the dog's left 10 columns
+    frames, get = np.array([7, 8]), (lambda i: depth)
+    plain = predict_frames(model, cam, frames, get, [mask, mask], flip=False, scales=(1.0,))
+    mixed = predict_frames(model, cam, frames, get, [mask, mask], flip=False, scales=(1.0,), grow_box=[True, False])
+    assert np.allclose(mixed.joints_cam[1], plain.joints_cam[1])          # not asked: unchanged
+    # asked: the crop of the box grown to the plain pass's joints (before the side check, which only reorders)
+    first = predict_frames(model, cam, frames[:1], get, [mask], flip=False, scales=(1.0,), side_check=False)
+    box = grown_boxes([mask], first.uv, cam.width, cam.height)[0]
+    assert box[0] < 240 or box[1] > 289 or box[2] < 200 or box[3] > 239      # it did grow
+    x, tf, ref = prepare_frame(depth, mask, model, box)
+    j, s = predict_joints(model, x[None])
+    jc, _, _ = camera_joints(j, s, np.array([[tf.a, tf.bx, tf.by]]), np.array([ref]),
+                             np.array([[cam.fx, cam.fy, cam.cx, cam.cy]]), model.cfg)
+    assert np.allclose(mixed.joints_cam[0], jc[0], atol=1e-5)

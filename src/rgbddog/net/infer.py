@@ -18,7 +18,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..data.targets import CropTransform, crop_image, crop_transform, denormalise_joints, depth_input, reference_depth
+from ..data.targets import (CropTransform, box_crop_transform, crop_image, crop_transform, denormalise_joints,
+                            depth_input, reference_depth)
 from ..camera import Intrinsics
 from ..errors import InputError
 from .config import DEFAULT_DECODER, DEFAULT_SCALES
@@ -151,10 +152,11 @@ def camera_joints(joints_in: np.ndarray, score: np.ndarray, crop: np.ndarray, re
     return jc, uv, score
 
 
-def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass):
-    """One full frame -> (network input (C, S, S), crop transform, reference depth)."""
+def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass, box=None):
+    """One full frame -> (network input (C, S, S), crop transform, reference depth). box: (x0, x1, y0, y1)
+    full-image pixels to crop (Algorithm 1) instead of the mask's bounding box."""
     S = model.cfg.input_size
-    tf = crop_transform(mask, S)
+    tf = crop_transform(mask, S) if box is None else box_crop_transform(*box, S)
     crop_d = crop_image(depth_m, mask, tf)
     crop_m = crop_image(mask.astype(float), mask, tf) > 0
     ref = reference_depth(crop_d, crop_m)
@@ -167,13 +169,30 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
     return x, tf, ref
 
 
+def grown_boxes(masks: list, uv: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Dog masks [(H, W) bool] and a first pass's joints in full-image pixels (B, 43, 2) -> crop boxes
+    (B, 4: x0, x1, y0, y1): each mask's bounding box grown (never shrunk) to take in its joints, within
+    the image. Why: a depth segmenter's mask misses the dog's unread pixels (a thin tail seen edge-on has
+    almost no readings), so its box ends short of the silhouette's box the network was trained on, and
+    the network places the tail and paws by the crop's edges (docs/segmentation.md, "the crop's box")."""
+    out = np.zeros((len(masks), 4))
+    for k, m in enumerate(masks):
+        ys, xs = np.nonzero(m)
+        u, v = uv[k, :, 0], uv[k, :, 1]
+        out[k] = (max(min(xs.min(), u.min()), 0), min(max(xs.max(), u.max()), width - 1),
+                  max(min(ys.min(), v.min()), 0), min(max(ys.max(), v.max()), height - 1))
+    return out
+
+
 def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, masks, decoder: str = DEFAULT_DECODER,
                    batch: int = 16, device: str = "cpu", flip: bool = True, scales: tuple = DEFAULT_SCALES,
-                   side_check: bool = True, progress=None) -> NetworkJoints:
+                   side_check: bool = True, progress=None, grow_box=False) -> NetworkJoints:
     """Frame numbers (F,), a depth accessor depth_m(k) -> (H, W) metres and dog masks (F, H, W) bool -> the
     network's joints. A frame whose crop cannot be coded (no depth on the dog) is skipped with its reason.
     flip, scales: test-time augmentation (`predict_joints`); side_check: exchange leg chains that lie on
-    the wrong side of the body (`decode.leg_side_order`). See docs/network.md."""
+    the wrong side of the body (`decode.leg_side_order`). grow_box (a bool, or (F,) bools: which frames):
+    first one plain pass on the mask's crop, then the passes above on a crop whose box is grown to that
+    pass's joints (`grown_boxes`; for masks a segmenter found: one more pass). See docs/network.md."""
     if decoder not in DECODERS:
         raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
     cfg = model.cfg
@@ -181,9 +200,28 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, ma
     skipped = []
     pending = []
 
+    grow = np.broadcast_to(np.asarray(grow_box, bool), (len(frames),))
+
+    def regrow():
+        """The pending frames that grow their box: a first pass, then their inputs cropped again."""
+        rows = [i for i, p in enumerate(pending) if grow[p[5]]]
+        if not rows:
+            return
+        j_in, score = predict_joints(model, np.stack([pending[i][1] for i in rows]), decoder, False, (1.0,),
+                                     device, batch)
+        crops = np.array([[pending[i][2].a, pending[i][2].bx, pending[i][2].by] for i in rows])
+        _, uv = joints_to_camera(j_in, crops, np.array([pending[i][3] for i in rows]),
+                                 np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(rows), 1)), cfg)
+        boxes = grown_boxes([masks[pending[i][5]] for i in rows], uv, cam.width, cam.height)
+        for i, box in zip(rows, boxes):
+            fr, _, _, _, area, k = pending[i]
+            x, tf, ref = prepare_frame(depth_m(k), masks[k], model, box)
+            pending[i] = (fr, x, tf, ref, area, k)
+
     def flush():
         if not pending:
             return
+        regrow()
         j_in, score = predict_joints(model, np.stack([p[1] for p in pending]), decoder, flip, scales, device, batch)
         crops = np.array([[p[2].a, p[2].bx, p[2].by] for p in pending])
         jc, uv, score = camera_joints(j_in, score, crops, np.array([p[3] for p in pending]),

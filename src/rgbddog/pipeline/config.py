@@ -29,7 +29,7 @@ FRAMES = ("floor", "camera")
 PROFILES = {
     "best": {},
     "balanced": {"scales": (1.0,), "refine": "fast"},
-    "fast": {"flip": False, "scales": (1.0,), "refine": "fast"},
+    "fast": {"flip": False, "scales": (1.0,), "refine": "fast", "grow_box": False},
 }
 
 
@@ -52,6 +52,8 @@ class PredictConfig:
     scales: tuple = _opt(DEFAULT_SCALES, "Crop zooms to average over (test-time augmentation, one network pass "
                          "each); '1' for none.")
     side_check: bool = _opt(True, "Exchange left/right leg chains the network put on the wrong side of the body.")
+    grow_box: bool = _opt(True, "For masks found from the depth: one more network pass, and the crop's box grown "
+                          "to its joints (a segmenter misses the unread tail, so its box ends short).")
     refine: str = _opt(DEFAULT_REFINE, "prior: fit the H-GPLVM pose prior to the network's joints; prior+mesh: "
                        "also align the dog's mesh to the depth points (docs/prior.md: the measured choice).",
                        choices=REFINE_MODES)

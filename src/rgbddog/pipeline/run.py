@@ -488,7 +488,8 @@ def _network_pass(net, cfg: PredictConfig, inputs: Inputs, stage, store: FrameSt
         for k in range(len(frames)):
             floor.offer((depth_metres(depth[k]), by_pos.get(k)))
         out = predict_frames(net, inputs.cam, frames[keep], lambda i: depth_metres(depth[keep[i]]), dog_masks,
-                             cfg.decoder, cfg.batch, cfg.device, cfg.flip, cfg.scales, cfg.side_check)
+                             cfg.decoder, cfg.batch, cfg.device, cfg.flip, cfg.scales, cfg.side_check,
+                             grow_box=cfg.grow_box and np.array([given[k] is None for k in keep], bool))
         keep_all.skipped += no_dog + list(out.skipped)
         packed = []
         for i, k in enumerate(out.index):
