@@ -10,6 +10,7 @@ import torch
 from rgbddog.camera import look_at
 from rgbddog.body.skeleton import JOINT_INDEX, NUM_JOINTS
 from rgbddog.errors import InputError
+from rgbddog.segment.segmenter import grow_margin
 from rgbddog.net.config import HourglassConfig, TrainConfig
 from rgbddog.net.train import (MASK_DEGRADATIONS, CropGeometry, border_layers, crop_rays, degrade_masks,
                                floor_depth, height_above_floor, _nearest_bone)
@@ -123,10 +124,10 @@ def test_paw_pixels_near_the_floor_are_removed():
     x, _, geom, depth, height, xd, _ = run("paws_on_floor")
     valid, kept = x[:, 1] > 0, xd[:, 1] > 0
     removed = valid & ~kept
-    sigma = 0.0012 + 0.0008 * (depth - 0.5) ** 2            # render.noise.KinectV2Noise at 0 degrees
+    margin = torch.from_numpy(grow_margin(depth.numpy())).float()      # what the segmenter leaves with the floor
     assert removed.any() and not (kept & ~valid).any()
-    assert (height[removed] < 3 * sigma[removed]).all()            # k is 1..3 sigma
-    assert not (kept & valid & (height < sigma)).any()
+    assert (height[removed] < 2.0 * margin[removed]).all()         # m is 0.5..2 grow margins
+    assert not (kept & valid & (height < 0.5 * margin)).any()
 
 
 def test_a_tail_tip_is_removed_and_nothing_far_from_it():

@@ -41,6 +41,7 @@ from ..data.dataset import load_split
 from ..data.targets import (ROOT_RANGE_MM, CropTransform, box_crop_transform, depth_input, heatmaps,
                             normalise_joints, reference_depth)
 from ..render.noise import KinectV2Noise
+from ..segment.segmenter import grow_margin
 from ..errors import InputError
 from ..files import pid_alive
 from ..eval.metrics import metrics_3d
@@ -152,8 +153,8 @@ MASK_DEGRADATIONS = {"erode": 0.4, "dilate": 0.2, "holes": 0.3, "paws_on_floor":
                      "floor_strip": 0.2}
 EDGE_PX = (1.0, 2.0)          # erosion / dilation radius, full-image pixels (a segmenter's ragged border)
 HOLE_PX = (1.0, 3.0)          # radius of each of 1-4 holes, full-image pixels (the sensor's dropout blobs are ~3)
-FLOOR_SIGMAS = (1.0, 3.0)     # paw readings within k axial sigmas of the floor are floor to a segmenter
-                              # (segment.segmenter grows the dog up to 2.5 sigma, >= 1.2 cm, from the floor)
+FLOOR_MARGINS = (0.5, 2.0)    # paw readings under m x the segmenter's grow margin (segment.segmenter.grow_margin:
+                              # 2.5 sigma, at least 1.2 cm) are floor to it; above 1 its growth stopped short
 CONTACT_M = 0.05              # dog readings this low are the paws and lower legs that touch the floor
 STRIP_PX = (1.0, 3.0)         # floor taken with them: this far (full-image pixels; mixed pixels at the contact)
 PART_CAP_M = 0.05             # a pixel belongs to its nearest bone only this close (a great dane's forearm: ~3.5 cm)
@@ -291,7 +292,7 @@ def degrade_masks(x: torch.Tensor, j: torch.Tensor, geom: CropGeometry, gen: tor
     hole_px = span(HOLE_PX, B, n_holes)
     hole_on = u(B, n_holes) < torch.linspace(1.0, 0.25, n_holes)       # 1 to 4 holes
     hole_at = u(B, n_holes)                                            # which reading each is centred on
-    k_sigma = span(FLOOR_SIGMAS, B)
+    k_margin = span(FLOOR_MARGINS, B)
     leg = 1 + torch.randint(len(_TIPS) - 1, (B,), generator=gen)
     part = torch.where(u(B) < 0.5, torch.zeros_like(leg), leg)         # the tail half the time, else a leg
     first = u(B)                                                       # where along the part the loss starts
@@ -347,9 +348,9 @@ def degrade_masks(x: torch.Tensor, j: torch.Tensor, geom: CropGeometry, gen: tor
     holes = ((d2 <= radius[..., None, None] ** 2) & hole_on[sel][..., None, None]).any(1)
     removed |= pick["holes"][:, None, None] & holes & valid
 
-    # paw readings within k sigma of the floor
+    # paw readings within m grow margins of the floor (what segment.segmenter leaves with the floor)
     if has_floor:
-        near_floor = height < k_sigma[sel][:, None, None] * _axial_sigma(depth)
+        near_floor = height < k_margin[sel][:, None, None] * torch.from_numpy(grow_margin(depth.numpy())).float()
         removed |= pick["paws_on_floor"][:, None, None] & valid & near_floor
 
     # the tip of the tail or of one lower leg: the readings whose nearest bone is in it
@@ -455,7 +456,7 @@ def depth_only_augment(x: torch.Tensor, j: torch.Tensor, dog: torch.Tensor, gen:
     return x, j
 
 
-#: Given a depth_only sample whose mask is degraded (TrainConfig.mask_augment), the chance that its crop is
+#: Given a sample whose mask is degraded (TrainConfig.mask_augment), the chance that its crop is
 #: also placed as a depth segmenter's mask would place it (`segmenter_box`), and how far (full-image pixels)
 #: each side of that box may come in beyond the dog's readings: a ragged border, paws within the noise of
 #: the floor. Why: the shards' crops come from the renderer's silhouette, unread pixels included; on the
@@ -469,8 +470,9 @@ BOX_MAX_ZOOM = 1.35
 
 def segmenter_box(x: torch.Tensor, j: torch.Tensor, dog: torch.Tensor, crop_a: torch.Tensor, gen: torch.Generator,
                   p: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """depth_only inputs (B, 2, S, S), joints in input pixels (B, 43, 3), the dog's mask in the crop (B, S, S)
-    bool and the crops' scale a (B,: input pixels per full-image pixel) -> the same (new tensors) with, for
+    """Inputs (B, C, S, S) whose last channel marks the readings, joints in input pixels (B, 43, 3), the dog's
+    mask in the crop (B, S, S) bool and the crops' scale a (B,: input pixels per full-image pixel) -> the
+    same (new tensors) with, for
     each sample with probability `p` * BOX_P, the crop moved to the box a depth segmenter would find: the
     bounding box of the dog's readings only (a thin tail seen edge-on, the rim of a leg have none), each
     side brought in by U(0, BOX_SHRINK_PX) full-image pixels (not when that zooms in by more than
@@ -705,7 +707,9 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
                 x = torch.cat([x[:, :2], full], 1)
                 x, j = segmenter_box(x, j, x[:, 1] > 0, geom.crop[:, 0], gen, cfg.mask_augment)
             elif cfg.mask_augment > 0:       # first, in the crop the shard's geometry describes
-                x, j = degrade_masks(x, j, train_set.geometry(idx), gen, cfg.mask_augment, mcfg)
+                geom = train_set.geometry(idx)
+                x, j = degrade_masks(x, j, geom, gen, cfg.mask_augment, mcfg)
+                x, j = segmenter_box(x, j, x[:, 1] > 0, geom.crop[:, 0], gen, cfg.mask_augment)
             if cfg.augment:
                 x, j = augment(x, j, gen)
         target = target_maps(j.numpy(), mcfg).to(device)
