@@ -60,12 +60,13 @@ def test_zoom_moves_a_pixel_as_documented():
 
 # ---------------------------------------------------------------- the crop's box grown to a first pass's joints
 
-def test_grown_box_takes_in_the_joints_never_shrinks_and_stays_in_the_image():
-    from rgbddog.net.infer import grown_boxes
+def test_grown_box_takes_in_joints_well_beyond_it_never_shrinks_and_stays_in_the_image():
+    from rgbddog.net.infer import GROW_BEYOND_PX, grown_boxes
     mask = np.zeros((100, 120), bool)
     mask[40:60, 30:80] = True                                   # box x 30..79, y 40..59
     uv = np.full((2, 43, 2), 50.0)
-    uv[0, 0] = (20.5, 45.0)                                     # a tail tip left of the mask
+    uv[0, 0] = (20.5, 45.0)                                     # a tail tip well left of the mask
+    uv[0, 1] = (79 + 0.5 * GROW_BEYOND_PX, 58.0)                # a muzzle just past its right side
     uv[1, 0] = (-15.0, 130.0)                                   # a joint outside the image
     boxes = grown_boxes([mask, mask], uv, 120, 100)
     assert np.allclose(boxes[0], (20.5, 79, 40, 59))

@@ -169,18 +169,27 @@ def prepare_frame(depth_m: np.ndarray, mask: np.ndarray, model: StackedHourglass
     return x, tf, ref
 
 
+#: A side of the mask's box moves out to the first pass's joints only when they lie more than this beyond it
+#: (full-image pixels): in training the true joints lie up to ~2 px beyond the silhouette's box too (ear
+#: tips, the muzzle), and growing by that much made the crop worse where the mask's box was right
+GROW_BEYOND_PX = 2.0
+
+
 def grown_boxes(masks: list, uv: np.ndarray, width: int, height: int) -> np.ndarray:
     """Dog masks [(H, W) bool] and a first pass's joints in full-image pixels (B, 43, 2) -> crop boxes
-    (B, 4: x0, x1, y0, y1): each mask's bounding box grown (never shrunk) to take in its joints, within
-    the image. Why: a depth segmenter's mask misses the dog's unread pixels (a thin tail seen edge-on has
-    almost no readings), so its box ends short of the silhouette's box the network was trained on, and
-    the network places the tail and paws by the crop's edges (docs/segmentation.md, "the crop's box")."""
+    (B, 4: x0, x1, y0, y1): each mask's bounding box with every side that the joints pass by more than
+    GROW_BEYOND_PX moved out to them (never in), within the image. Why: a depth segmenter's mask misses
+    the dog's unread pixels (a thin tail seen edge-on has almost no readings), so its box ends short of
+    the silhouette's box the network was trained on, and the network places the tail and paws by the
+    crop's edges (docs/segmentation.md, "the crop's box")."""
     out = np.zeros((len(masks), 4))
     for k, m in enumerate(masks):
         ys, xs = np.nonzero(m)
-        u, v = uv[k, :, 0], uv[k, :, 1]
-        out[k] = (max(min(xs.min(), u.min()), 0), min(max(xs.max(), u.max()), width - 1),
-                  max(min(ys.min(), v.min()), 0), min(max(ys.max(), v.max()), height - 1))
+        box = np.array([xs.min(), xs.max(), ys.min(), ys.max()], float)
+        ext = np.array([uv[k, :, 0].min(), uv[k, :, 0].max(), uv[k, :, 1].min(), uv[k, :, 1].max()])
+        beyond = (ext - box) * np.array([-1, 1, -1, 1]) > GROW_BEYOND_PX
+        box = np.where(beyond, ext, box)
+        out[k] = np.clip(box, 0, [width - 1, width - 1, height - 1, height - 1])
     return out
 
 
