@@ -234,3 +234,29 @@ def test_a_far_leg_behind_the_near_ones_joins_the_dog_a_lone_pixel_or_a_bit_besi
     assert sorted(lab.reshape(-1)[pix].tolist()) == [2, 2] and FRAGMENT < 0.08 < FAR_FRAGMENT
     pix, _ = _near_bits(lab, np.array([2, 3, 4]), order, starts, Df, Rf, dog_pts)       # no floor: the same
     assert sorted(lab.reshape(-1)[pix].tolist()) == [2, 2]
+
+
+def test_a_lone_reading_of_a_tail_tip_joins_the_dog_a_mixed_pixel_on_its_rim_or_floor_noise_does_not():
+    """`_near_bits`: a lone reading 5-12 cm from the dog joins it only off the dog's rim (8-neighbours)
+    and more than `plane_margin` (3 cm here) above the floor."""
+    from rgbddog.segment.segmenter import FAR_FRAGMENT, FRAGMENT, _group, _near_bits, _rim
+    floor = (np.array([0.0, -1.0, 0.0]), 0.306)            # the camera 0.306 m above the floor
+    lab = np.zeros((20, 40), np.int32)
+    lab[2:8, 12:22] = 1                                   # the dog, 5-9 cm up, at 2 m
+    lab[4, 2] = 2                                         # a tail tip 10 pixels (8 cm) beyond it, 7 cm up
+    lab[8, 15] = 3                                        # a pixel on its rim, 8 cm behind
+    lab[11, 26] = 4                                       # a floor reading 1.5 cm up, 6 cm from the dog
+    depth = np.full(lab.shape, 2.0)
+    depth[lab == 3] = 2.08
+    rays = np.stack(np.meshgrid(np.arange(40) * 0.004, 0.1 + np.arange(20) * 0.004), -1)
+    depth[lab == 4] = 0.291 / rays[11, 26, 1]
+    order, starts = _group(lab, 4)
+    Df, Rf = depth.reshape(-1), rays.reshape(-1, 2)
+    on = order[starts[1]:starts[2]]
+    dog_pts = np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1)
+    floor_pt = np.array([rays[11, 26, 0], rays[11, 26, 1], 1.0]) * depth[11, 26]
+    assert FRAGMENT < np.linalg.norm(dog_pts - floor_pt, axis=1).min() < FAR_FRAGMENT
+    pix, _ = _near_bits(lab, np.array([2, 3, 4]), order, starts, Df, Rf, dog_pts, floor, _rim(lab == 1))
+    assert lab.reshape(-1)[pix].tolist() == [2]
+    pix, _ = _near_bits(lab, np.array([2, 3, 4]), order, starts, Df, Rf, dog_pts, None, _rim(lab == 1))
+    assert len(pix) == 0                                  # no floor: no lone readings

@@ -56,7 +56,8 @@ JOIN_SHARE = 0.25                      # or closer than this share of the dog's 
                                        # legs stand 15-25 cm behind its near ones)
 FRAGMENT = 0.05                        # m: bits of the dog's thin parts (under MIN_AREA / 4) this close join it,
 FAR_FRAGMENT, FAR_BIT_PX = 0.12, 2     # and bits of 2+ pixels this close that lie in its footprint (a far leg
-                                       # seen between the near ones stands 5-12 cm behind them)
+                                       # seen between the near ones stands 5-12 cm behind them), and lone
+                                       # readings this close off its rim, high off the floor (a tail's tip)
 GROW_LIMIT = 1.5                       # growing may add at most half the dog's pixels again
 # large planes
 PLANE_MIN_EXTENT = 0.9                 # m, both ways: wider than any flat patch of a dog
@@ -760,7 +761,9 @@ class Segmenter:
         """The dog with the pieces too small to be candidates (under MIN_AREA / 4) that lie within FRAGMENT
         of it in 3D: a thin tail or lower leg that the depth noise at its silhouette broke into bits."""
         small = np.flatnonzero((areas < MIN_AREA / 4) & ~cut[1:]) + 1
-        pix, pts = _near_bits(lab, small, order, starts, Df, Rf, dog.pts, floor)
+        mask = np.zeros(lab.shape, bool)
+        mask.reshape(-1)[dog.pix] = True
+        pix, pts = _near_bits(lab, small, order, starts, Df, Rf, dog.pts, floor, _rim(mask))
         if len(pix) == 0:
             return dog
         bits = object.__new__(_Piece)
@@ -772,13 +775,15 @@ class Segmenter:
         return m
 
 
-def _near_bits(lab, ids, order, starts, Df, Rf, dog_pts, floor=None):
-    """The pixels of the pieces `ids` (labels of lab, grouped by `_group` as order, starts) of which some
-    point lies within FRAGMENT of the dog's points (N, 3), or, for pieces of FAR_BIT_PX pixels or more,
-    within FAR_FRAGMENT while every point of the piece lies in the dog's footprint (`_in_footprint`: a far
-    leg seen between the near ones, split from the body by the near leg; a single pixel that far is a
-    mixed pixel) -> (flat indices (M,), points (M, 3)). Df (h*w,) depth, Rf (h*w, 2) rays of the crop;
-    floor (n, d) or None."""
+def _near_bits(lab, ids, order, starts, Df, Rf, dog_pts, floor=None, rim=None):
+    """The pixels of the pieces `ids` (labels of lab, grouped by `_group` as order, starts) that join the
+    dog whose points are dog_pts (N, 3) -> (flat indices (M,), points (M, 3)): a piece with a point within
+    FRAGMENT of the dog's; within FAR_FRAGMENT, a piece of FAR_BIT_PX pixels or more every point of which
+    lies over the dog's footprint (`_in_footprint`: a far leg seen between the near ones, split from the
+    body by the near leg), and, with a floor, a lone reading off the dog's rim and more than
+    `plane_margin` off the floor (a thin tail's tip seen edge-on, beyond a gap of unread pixels; a mixed
+    pixel sits on the rim, the floor's noise near the floor). Df (h*w,) depth, Rf (h*w, 2) rays of the
+    crop; floor (n, d) or None; rim (h*w,) bool (`_rim`) or None (every piece on it)."""
     if len(ids) == 0:
         return np.zeros(0, int), np.zeros((0, 3))
     pix = np.concatenate([order[starts[k]:starts[k + 1]] for k in ids])
@@ -787,6 +792,8 @@ def _near_bits(lab, ids, order, starts, Df, Rf, dog_pts, floor=None):
     which = lab.reshape(-1)[pix]
     outside = np.bincount(which, weights=~_in_footprint(pts, dog_pts, floor), minlength=len(starts))
     size = np.bincount(which, minlength=len(starts))
+    on_rim = (np.bincount(which, weights=rim[pix], minlength=len(starts)) > 0 if rim is not None
+              else np.ones(len(starts), bool))
     near = np.all((pts > dog_pts.min(0) - FAR_FRAGMENT) & (pts < dog_pts.max(0) + FAR_FRAGMENT), 1)
     if not near.any():
         return np.zeros(0, int), np.zeros((0, 3))
@@ -794,9 +801,19 @@ def _near_bits(lab, ids, order, starts, Df, Rf, dog_pts, floor=None):
     dist = cKDTree(_subsample(dog_pts, JOIN_POINTS)).query(pts, k=1)[0]
     closest = np.full(len(starts), np.inf)
     np.minimum.at(closest, which, dist)
-    take_piece = (closest < FRAGMENT) | ((closest < FAR_FRAGMENT) & (size >= FAR_BIT_PX) & (outside == 0))
+    far = closest < FAR_FRAGMENT
+    take_piece = (closest < FRAGMENT) | (far & (size >= FAR_BIT_PX) & (outside == 0))
+    if floor is not None:       # lone readings: off the dog's rim (a mixed pixel sits on it), and high
+        high = np.bincount(which, weights=pts @ floor[0] + floor[1] > plane_margin(pts[:, 2]),
+                           minlength=len(starts)) > 0       # enough off the floor not to be its noise
+        take_piece |= far & (size == 1) & ~on_rim & high
     take = take_piece[which]
     return pix[take], pts[take]
+
+
+def _rim(mask: np.ndarray) -> np.ndarray:
+    """(h*w,) bool: the pixels of the (h, w) mask and their 8 neighbours (where a mixed pixel sits)."""
+    return ndimage.binary_dilation(mask, np.ones((3, 3), bool)).reshape(-1)
 
 
 def _in_footprint(pts, dog_pts, floor) -> np.ndarray:
@@ -845,7 +862,7 @@ def _grown(depth_m, rays, valid, dog, planes, fx: float, fy: float, cut_border=(
         on = np.flatnonzero(grown.reshape(-1))
         small = np.flatnonzero(~take & (areas < MIN_AREA / 4))
         pix, _ = _near_bits(lab, small[small > 0], order, starts, Df, Rf,
-                            np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1), floor)
+                            np.concatenate([Rf[on] * Df[on, None], Df[on, None]], 1), floor, _rim(grown))
         grown.reshape(-1)[pix] = True
     for side, cut in zip((grown[0], grown[-1], grown[:, 0], grown[:, -1]), cut_border):
         if cut and side.any():
