@@ -95,3 +95,20 @@ def _check_frames(pred, tmp_path):
 def test_import_does_not_load_torch():
     code = "import rgbddog, rgbddog.cli, sys; assert 'torch' not in sys.modules, 'torch imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_the_box_grows_for_masks_found_from_the_depth_only(recording, monkeypatch):
+    """PredictConfig.grow_box runs the first pass (`net.infer.grown_boxes`) where the segmenter found
+    the masks, and changes nothing where they are given (docs/segmentation.md, "The crop's box from a
+    first pass")."""
+    import rgbddog.net.infer as infer
+    calls, grown = [], infer.grown_boxes
+    monkeypatch.setattr(infer, "grown_boxes", lambda masks, *a: calls.append(len(masks)) or grown(masks, *a))
+    rec = read_recording(recording)
+    fast = dict(refine="none", flip=False, scales=(1.0,))
+    given = [rgbddog.predict(rec.depth_mm, rec.cam, rec.masks, grow_box=g, **fast) for g in (True, False)]
+    assert np.array_equal(given[0].network_joints3d, given[1].network_joints3d) and calls == []
+    found = rgbddog.predict(rec.depth_mm, rec.cam, None, grow_box=True, **fast)
+    assert sum(calls) == len(found.frames) > 0
+    rgbddog.predict(rec.depth_mm, rec.cam, None, grow_box=False, **fast)
+    assert sum(calls) == len(found.frames)
