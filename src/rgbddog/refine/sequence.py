@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..body.dog import Dog
+from ..body.skeleton import LEG_CHAINS
 from ..body.params import dog_from_spec
 from ..body.rotations import matrix_to_quat, quat_multiply
 from ..body.shape_model import ShapeModel
@@ -159,15 +160,32 @@ def far_from_network(loss: np.ndarray, dog: Dog) -> np.ndarray:
     return fitted & ((rel > GUARD_LIMIT) | ((rel > GUARD_RATIO * median) & (rel > GUARD_LIMIT / 2)))
 
 
+def exchanged_legs(fit_joints: np.ndarray, net_joints: np.ndarray) -> np.ndarray:
+    """(F, 43, 3) fitted and network joints -> (F, len(LEG_CHAINS)) bool: the fit put the pair's left leg
+    where the network has the right one and the other way round (each chain's mean joint distance to the
+    network's other chain, summed over the two, is the smaller). NaN network joints: False."""
+    out = np.zeros((len(fit_joints), len(LEG_CHAINS)), bool)
+    for k, (left, right) in enumerate(LEG_CHAINS):
+        d = lambda a, b: np.linalg.norm(fit_joints[:, a] - net_joints[:, b], axis=-1).mean(-1)
+        out[:, k] = d(left, right) + d(right, left) < d(left, left) + d(right, right)
+    return out
+
+
 def blend_with_network(fit_joints: np.ndarray, net_joints: np.ndarray, dog: Dog, tau: float = BLEND_TAU) -> np.ndarray:
     """Fitted (F, 43, 3) and network (F, 43, 3) joints, camera m -> (F, 43, 3): per joint the network's
-    where the two agree (within about tau x the dog's size), the fit's where they do not. tau 0: the fit."""
+    where the two agree (within about tau x the dog's size), the fit's where they do not; and the
+    network's for both legs of a pair the fit exchanged (`exchanged_legs`: the network's side check set
+    which leg is which from the body; a prior fit that swaps them took the mirrored step: on a walking
+    great dane, 4 of 45 frames, each +0.5 head units). tau 0: the fit."""
     if tau <= 0:
         return fit_joints
     dist = np.linalg.norm(net_joints - fit_joints, axis=-1)
     w = np.exp(-(dist / (tau * float(dog.bone_lengths.sum()))) ** 2)
-    w = np.where(np.isfinite(w), w, 0.0)[..., None]
-    return fit_joints + w * (np.nan_to_num(net_joints) - fit_joints)
+    w = np.where(np.isfinite(w), w, 0.0)
+    swapped = exchanged_legs(fit_joints, net_joints)
+    for k, (left, right) in enumerate(LEG_CHAINS):
+        w[:, left + right] = np.where(swapped[:, k, None] & np.isfinite(dist[:, left + right]), 1.0, w[:, left + right])
+    return fit_joints + w[..., None] * (np.nan_to_num(net_joints) - fit_joints)
 
 
 def combine_with_network(fit: FitResult, net_joints: np.ndarray, dog: Dog,

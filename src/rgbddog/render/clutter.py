@@ -111,8 +111,9 @@ class Frame:
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """One test scene: the dog (preset), its walk (seconds, m/s), the camera (azimuth from the path's
-    normal, elevation degrees, distance m) and which objects stand where."""
+    """One test scene: the dog (preset), its motion (seconds, m/s; `action` of motion.generate, a walk
+    unless said), the camera (azimuth from the path's normal, elevation degrees, distance m) and which
+    objects stand where."""
     name: str
     breed: str
     seconds: float
@@ -121,6 +122,7 @@ class SceneSpec:
     distance: float
     objects: tuple[str, ...]
     note: str = ""
+    action: str = "walk"
 
 
 SCENES = (
@@ -184,7 +186,7 @@ def scene_frame_and_camera(root_path: np.ndarray, spec: SceneSpec):
 
 def render_clutter(spec: SceneSpec | str, frames: int | None = None, noise: bool = True, seed: int = 0,
                    cam: Intrinsics = KINECT_V2, static_dog: bool = False):
-    """Render a scene: a walking dog (motion.generate at 15 fps; static_dog: its neutral pose slid along
+    """Render a scene: a moving dog (motion.generate at 15 fps; static_dog: its neutral pose slid along
     the path, fast, for tests) among the spec's objects -> dict(depth (F, H, W) metres, masks (F, H, W)
     bool: the visible dog, joints (F, 43, 3) camera frame or None, cam, R, t, spec). frames: use this
     many, evenly spread (default all)."""
@@ -202,7 +204,7 @@ def render_clutter(spec: SceneSpec | str, frames: int | None = None, noise: bool
         joints = None
     else:
         from ..motion.generate import ActionSpec, generate
-        motion, _ = generate(dog, ActionSpec("walk", spec.seconds, spec.speed, 0.0, seed, fps))
+        motion, _ = generate(dog, ActionSpec(spec.action, spec.seconds, spec.speed, 0.0, seed, fps))
         n_all = motion.num_frames
         roots = motion.root_pos
         J, T = forward_kinematics(motion.offsets, motion.quats, motion.root_pos, motion.translations)
