@@ -758,8 +758,9 @@ class Segmenter:
         return dog
 
     def _with_fragments(self, dog, lab, areas, order, starts, Df, Rf, floor, cut):
-        """The dog with the pieces too small to be candidates (under MIN_AREA / 4) that lie within FRAGMENT
-        of it in 3D: a thin tail or lower leg that the depth noise at its silhouette broke into bits."""
+        """The dog with the pieces too small to be candidates (under MIN_AREA / 4) that lie near it in 3D
+        (`_near_bits`): a thin tail or lower leg that the depth noise at its silhouette broke into bits, a
+        far leg seen between the near ones, a tail's tip beyond a gap of unread pixels."""
         small = np.flatnonzero((areas < MIN_AREA / 4) & ~cut[1:]) + 1
         mask = np.zeros(lab.shape, bool)
         mask.reshape(-1)[dog.pix] = True
