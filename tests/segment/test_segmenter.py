@@ -260,3 +260,26 @@ def test_a_lone_reading_of_a_tail_tip_joins_the_dog_a_mixed_pixel_on_its_rim_or_
     assert lab.reshape(-1)[pix].tolist() == [2]
     pix, _ = _near_bits(lab, np.array([2, 3, 4]), order, starts, Df, Rf, dog_pts, None, _rim(lab == 1))
     assert len(pix) == 0                                  # no floor: no lone readings
+
+
+def test_auto_leaves_a_background_that_holds_the_dog(monkeypatch):
+    """`Segmenter._dog_in_background`: when the dog found against the recording's background is only a
+    part of the one depth continuity finds (a dog walking on a treadmill: its body is in the background),
+    auto uses continuity; another object found by continuity does not count."""
+    from rgbddog.camera import KINECT_V2
+    from rgbddog.segment.segmenter import Segmenter
+    H, W = KINECT_V2.height, KINECT_V2.width
+    dog, legs, other = (np.zeros((H, W), bool) for _ in range(3))
+    dog[200:260, 200:320] = True
+    legs[240:260, 200:320] = True                          # the background took the body, kept the legs
+    other[50:90, 400:450] = True
+    answers = {}
+    monkeypatch.setattr(Segmenter, "mask", lambda self, d: (answers[self.method], ""))
+    seg = Segmenter(KINECT_V2, "auto")
+    frames = np.zeros((12, H, W))
+    answers.update(background=legs, continuity=dog)
+    assert seg._dog_in_background(frames)
+    answers.update(background=dog, continuity=dog)
+    assert not seg._dog_in_background(frames)
+    answers.update(background=legs, continuity=other)
+    assert not seg._dog_in_background(frames)

@@ -69,7 +69,9 @@ RANSAC_ITERS = 150
 BG_PERCENTILE = 80                     # the dog may cover a pixel in up to 80% of the sample frames
 SAMPLE_FRAMES = 50
 MIN_BG_FRAMES = 10
-MOVING_SHARE = 0.3                     # auto: a sample frame in 3 shows a foreground object -> use it
+MOVING_SHARE = 0.3                     # auto: a sample frame in 3 shows a foreground object -> use it,
+BG_CHECK_FRAMES, BG_CHECK_SHARE = 8, 0.5   # unless, on this many samples, the dog found against it is
+                                       # mostly a part (under this share) of the one depth continuity finds
 # tracking and motion
 HISTORY = 6                            # frames: motion is the change against the oldest of these
 RIM = 1                                # pixels: no-reading rim grown round the dog (grazing dropouts)
@@ -501,7 +503,8 @@ class Segmenter:
     def prepare(self, sample_depths_m) -> "Segmenter":
         """Optional, before the first frame: up to SAMPLE_FRAMES depth frames (metres) spread over the
         recording. background and auto build the background depth from them (unless given frames of the
-        empty scene); auto uses it when a third of the samples show a foreground object (something moved)."""
+        empty scene); auto uses it when a third of the samples show a foreground object (something moved)
+        and the background does not hold much of the dog (`_dog_in_background`)."""
         if self.method not in ("background", "auto") or self.bg is not None and self.moving:
             return self
         frames = np.asarray(sample_depths_m, float)
@@ -517,7 +520,27 @@ class Segmenter:
                 areas = ndimage.sum(z * z, lab, range(1, count + 1)) / (self.cam.fx * self.cam.fy)
                 shows += bool((areas >= 2 * MIN_AREA).any())
         self.moving = shows >= MOVING_SHARE * len(frames)
+        if self.moving and self.method == "auto" and self._dog_in_background(frames):
+            self.moving = False
         return self
+
+    def _dog_in_background(self, frames: np.ndarray) -> bool:
+        """auto: does the recording's own background hold much of the dog (it stood, or walked in place
+        on a treadmill, so only its legs moved)? On BG_CHECK_FRAMES of the sample frames, the dog found
+        against the background and the one found by depth continuity: yes when, in most frames where both
+        find one, the first lies inside the second and covers under BG_CHECK_SHARE of it (a continuity
+        dog that is another object does not count)."""
+        bg = Segmenter(self.cam, "background", seed=self.seed, roi=False)
+        bg.bg, bg.fg_below, bg.bg_planes, bg.bg_floor = self.bg, self.fg_below, self.bg_planes, self.bg_floor
+        cont = Segmenter(self.cam, "continuity", seed=self.seed, roi=False)
+        part = both = 0
+        for k in np.unique(np.linspace(0, len(frames) - 1, BG_CHECK_FRAMES).round().astype(int)):
+            b, c = bg.mask(frames[k])[0], cont.mask(frames[k])[0]
+            if b.any() and c.any():
+                both += 1
+                common = (b & c).sum()
+                part += common >= 0.8 * b.sum() and common < BG_CHECK_SHARE * c.sum()
+        return both > 0 and part > both / 2
 
     @property
     def resolved(self) -> str:
