@@ -201,7 +201,8 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, ma
     flip, scales: test-time augmentation (`predict_joints`); side_check: exchange leg chains that lie on
     the wrong side of the body (`decode.leg_side_order`). grow_box (a bool, or (F,) bools: which frames):
     first one plain pass on the mask's crop, then the passes above on a crop whose box is grown to that
-    pass's joints (`grown_boxes`; for masks a segmenter found: one more pass). See docs/network.md."""
+    pass's joints (`grown_boxes`; for masks a segmenter found: one more pass). See docs/network.md and,
+    for grow_box, docs/segmentation.md ("The crop's box from a first pass")."""
     if decoder not in DECODERS:
         raise InputError(f"unknown decoder '{decoder}'; choose from {', '.join(DECODERS)}")
     cfg = model.cfg
@@ -216,8 +217,8 @@ def predict_frames(model: StackedHourglass, cam: Intrinsics, frames, depth_m, ma
         rows = [i for i, p in enumerate(pending) if grow[p[5]]]
         if not rows:
             return
-        j_in, score = predict_joints(model, np.stack([pending[i][1] for i in rows]), decoder, False, (1.0,),
-                                     device, batch)
+        j_in, _ = predict_joints(model, np.stack([pending[i][1] for i in rows]), decoder, False, (1.0,),
+                                 device, batch)
         crops = np.array([[pending[i][2].a, pending[i][2].bx, pending[i][2].by] for i in rows])
         _, uv = joints_to_camera(j_in, crops, np.array([pending[i][3] for i in rows]),
                                  np.tile([cam.fx, cam.fy, cam.cx, cam.cy], (len(rows), 1)), cfg)
