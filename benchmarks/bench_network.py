@@ -1,6 +1,6 @@
 """Accuracy and speed of the pose network.
 
-    .venv/bin/python benchmarks/bench_network.py --test-data DATA_DIR [--model FILE] [--speed] [--train-speed]
+    .venv/bin/python benchmarks/bench_network.py --test-data DATA_DIR [--model FILE] [--default-only] [--speed] [--train-speed]
 
 Accuracy: the network alone on a test dataset (rgbddog dataset generate --config configs/test_cpu.json),
 both decoders, by dog and by motion, in the paper's layout; with the flip average and the left/right
@@ -65,6 +65,8 @@ def main():
     ap.add_argument("--every", type=int, default=1, help="use every k-th shard of the test data")
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--train-speed", action="store_true")
+    ap.add_argument("--default-only", action="store_true",
+                    help="accuracy of predict's default network only (soft, flip, 3 scales, side check): 6 of the 17 passes")
     args = ap.parse_args()
     model = load_model(args.model)
     if args.test_data:
@@ -76,6 +78,8 @@ def main():
         runs = (("paper", False, False, (1.0,), False), ("soft", False, False, (1.0,), False),
                 ("soft", False, True, (1.0,), True), default, ("soft", True, False, (1.0,), False),
                 ("soft", True) + default[2:])
+        if args.default_only:
+            runs = (default,)
         for dec, occluded, flip, scales, side in runs:
             cam, uv, s, area = accuracy(model, arrays, occluded, dec, flip, scales, side)
             groups = [("all test", np.ones(len(dogs), bool))]
