@@ -52,6 +52,9 @@ Columns (per model x item x family x view x sensor x refine; one row = one seque
 - static: the static baseline's PA-MPJPE: each frame's prediction (shared joints) moved onto the first
   frame's by a Procrustes similarity, their mean taken as one pose, and that pose scored on every frame.
   ratio = PA-MPJPE / static (< 1: the prediction follows the motion better than one fixed pose would).
+- turned round: the share of frames whose predicted body faces more than 90 degrees away from the true
+  one (`eval.metrics.turned_round`, hips -> shoulders, camera frame). PA-MPJPE's alignment turns such a
+  skeleton back before scoring it; the root-aligned MPJPE does not.
 Aggregates: means over sequences (each sequence weighs the same) by view and by family, per model and
 refinement; paw r over walking and running sequences only (legs with a value).
 
@@ -88,7 +91,7 @@ import numpy as np  # noqa: E402
 
 from rgbddog.camera import orbit_pose, project  # noqa: E402
 from rgbddog.errors import InputError  # noqa: E402
-from rgbddog.eval.metrics import head_scale, paw_swing_correlation, procrustes_align  # noqa: E402
+from rgbddog.eval.metrics import head_scale, paw_swing_correlation, procrustes_align, turned_round  # noqa: E402
 from rgbddog.body.skeleton import JOINT_INDEX  # noqa: E402
 from rgbddog.files import atomic_savez, atomic_write, atomic_write_text  # noqa: E402
 
@@ -116,7 +119,7 @@ FAMILIES = ("walking", "running", "standing", "head_low", "sitting", "lying", "l
 VIEWS = {"side": (90.0, 15.0), "front": (0.0, 15.0), "behind": (180.0, 15.0), "above": (90.0, 70.0)}
 WALL_BEHIND_M = 1.0
 #: bumped when what a cached sequence holds changes
-CACHE_VERSION = 1
+CACHE_VERSION = 2                # 2: rows have "turned"
 
 
 # ---------------------------------------------------------------- sequences in our body frame
@@ -287,7 +290,8 @@ def sequence_metrics(pred: np.ndarray, gt: np.ndarray, shared: np.ndarray) -> di
             "MPJPE_root_hu": float(root.mean()), "MPJPE_root_mm": float(1000 * (root / s[..., 0]).mean()),
             "paw_r": float(np.nanmean(legs)) if np.isfinite(legs).any() else None,
             "paw_r_legs": [None if np.isnan(v) else float(v) for v in legs],
-            "static_PA-MPJPE": float(static_pa.mean()), "ratio": float(pa.mean() / max(static_pa.mean(), 1e-12))}
+            "static_PA-MPJPE": float(static_pa.mean()), "ratio": float(pa.mean() / max(static_pa.mean(), 1e-12)),
+            "turned": float(turned_round(pred, gt).mean())}
 
 
 # ---------------------------------------------------------------- one sequence, cached
@@ -451,7 +455,7 @@ def fmt(v, digits=3) -> str:
 
 
 def mean(rows, key):
-    vals = [r[key] for r in rows if r[key] is not None]
+    vals = [r[key] for r in rows if r.get(key) is not None]       # .get: caches from before a column existed
     return float(np.mean(vals)) if vals else None
 
 
@@ -476,7 +480,7 @@ def row_table(rows) -> str:
 def group_table(rows, key: str, order) -> str:
     """Means by `key` (view, family or item) per model and refinement."""
     head = (f"| model | refine | {key} | sequences | PA-MPJPE | PA-PCK3D | MPJPE root (hu) | MPJPE root (mm) "
-            "| paw r (walk/run) | static | PA / static |")
+            "| paw r (walk/run) | static | PA / static | turned round |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for (model, mode), part in grouped(rows, ("model", "refine")).items():
         by = grouped(part, (key,))
@@ -486,7 +490,7 @@ def group_table(rows, key: str, order) -> str:
             label = f"{value} ({g[0]['in_training']})" if key == "item" else value
             lines.append(f"| {model} | {mode} | {label} | {len(g)} | {fmt(mean(g, 'PA-MPJPE'))} | {fmt(mean(g, 'PA-PCK3D'))} "
                          f"| {fmt(mean(g, 'MPJPE_root_hu'))} | {fmt(mean(g, 'MPJPE_root_mm'), 1)} | {fmt(paw_mean(g), 2)} "
-                         f"| {fmt(st)} | {fmt(mean(g, 'PA-MPJPE') / st if st else None, 2)} |")
+                         f"| {fmt(st)} | {fmt(mean(g, 'PA-MPJPE') / st if st else None, 2)} | {fmt(mean(g, 'turned'), 2)} |")
     return "\n".join(lines)
 
 

@@ -80,3 +80,16 @@ def test_paw_swing_correlation():
     # a still true leg (4 mm of swing) -> NaN; a predicted leg that does not move while the true one swings -> 0
     assert np.isnan(paw_swing_correlation(gt, _walking(amplitude=0.004))).all()
     assert np.allclose(paw_swing_correlation(np.repeat(gt[:1], len(gt), 0), gt), 0.0)
+
+
+def test_turned_round():
+    from rgbddog.eval.metrics import turned_round
+    gt = _walking()
+    assert not turned_round(gt, gt).any()
+    # the same dog turned 180 degrees about the vertical (camera y) in every second frame; 60 degrees in the others
+    R180, R60 = rotvec_to_matrix(np.array([0.0, np.pi, 0.0])), rotvec_to_matrix(np.array([0.0, np.pi / 3, 0.0]))
+    pred = gt.copy()
+    pred[::2] = gt[::2] @ R180.T
+    pred[1::2] = gt[1::2] @ R60.T
+    assert turned_round(pred, gt).tolist() == [k % 2 == 0 for k in range(len(gt))]
+    assert np.abs(procrustes_align(pred, gt) - gt).max() < 1e-9   # Procrustes turns it back: PA-MPJPE cannot tell

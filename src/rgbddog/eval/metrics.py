@@ -82,6 +82,17 @@ def body_forward(joints: np.ndarray) -> np.ndarray:
     return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
 
 
+def turned_round(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """(F, 43, 3) predicted and true joints (one frame for both, e.g. the camera's) -> (F,) bool: the
+    predicted body faces more than 90 degrees away from the true one (`body_forward`, hips -> shoulders).
+
+    A dog seen end-on and predicted facing the other way. PA-MPJPE does not see it: its alignment may turn
+    the whole skeleton round (rotation about any axis), so a turned-round prediction is scored after being
+    turned back; the root-aligned MPJPE (no rotation) counts it in full."""
+    return np.einsum("fd,fd->f", body_forward(np.asarray(pred, dtype=np.float64)),
+                     body_forward(np.asarray(gt, dtype=np.float64))) < 0.0
+
+
 def paw_swing(joints: np.ndarray, forward: np.ndarray) -> np.ndarray:
     """(F, 43, 3) joints, (F, 3) unit forward axes -> (F, 4) each leg's paw offset from the top of its
     leg (`SWING_LEGS`: lHand from lArm, ..., rFoot from rLeg) along the forward axis, in the joints' units:
