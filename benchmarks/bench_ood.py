@@ -455,7 +455,7 @@ def fmt(v, digits=3) -> str:
 
 
 def mean(rows, key):
-    vals = [r[key] for r in rows if r.get(key) is not None]       # .get: caches from before a column existed
+    vals = [r[key] for r in rows if r[key] is not None]
     return float(np.mean(vals)) if vals else None
 
 
