@@ -75,11 +75,10 @@ def main():
         print(f"test set: {len(dogs)} samples, dogs {sorted(set(dogs))}, motions {sorted(set(motions))}")
         # (decoder, occluded, flip, scales, side check); `default` is predict's
         default = ("soft", False, True, DEFAULT_SCALES, True)
-        runs = (("paper", False, False, (1.0,), False), ("soft", False, False, (1.0,), False),
-                ("soft", False, True, (1.0,), True), default, ("soft", True, False, (1.0,), False),
-                ("soft", True) + default[2:])
-        if args.default_only:
-            runs = (default,)
+        runs = (default,) if args.default_only else (
+            ("paper", False, False, (1.0,), False), ("soft", False, False, (1.0,), False),
+            ("soft", False, True, (1.0,), True), default, ("soft", True, False, (1.0,), False),
+            ("soft", True) + default[2:])
         for dec, occluded, flip, scales, side in runs:
             cam, uv, s, area = accuracy(model, arrays, occluded, dec, flip, scales, side)
             groups = [("all test", np.ones(len(dogs), bool))]
