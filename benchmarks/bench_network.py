@@ -17,7 +17,7 @@ import torch
 
 from rgbddog.shipped import network_path
 from rgbddog.data.dataset import load_split
-from rgbddog.eval.metrics import format_table, metrics_2d, metrics_3d
+from rgbddog.eval.metrics import body_forward, format_table, metrics_2d, metrics_3d, turned_round
 from rgbddog.net.decode import DECODERS
 from rgbddog.net.config import HourglassConfig
 from rgbddog.net.model import StackedHourglass, load_model, stacked_mse
@@ -58,6 +58,14 @@ def accuracy(model, arrays, occluded: bool, decoder="soft", flip=False, scales=(
     return cam, uv, s, area
 
 
+def view_of(joints_cam: np.ndarray) -> np.ndarray:
+    """(N, 43, 3) true camera-frame joints -> (N,) 'front' / 'side' / 'behind': how the dog is seen, by the
+    angle between its body's forward axis (hips -> shoulders) and the camera's viewing axis (+z, OpenCV):
+    within 45 degrees of +z it faces away (seen from behind), of -z it faces the camera."""
+    cos = body_forward(joints_cam)[:, 2]
+    return np.where(cos > np.sqrt(0.5), "behind", np.where(cos < -np.sqrt(0.5), "front", "side"))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--test-data", required=False)
@@ -85,6 +93,12 @@ def main():
             if (dec, occluded, flip, scales, side) == default:
                 groups += [(d, dogs == d) for d in sorted(set(dogs))]
                 groups += [(f"[{m}]", motions == m) for m in sorted(set(motions))]
+                views = view_of(s.joints_cam)
+                groups += [(f"<{v}>", views == v) for v in ("side", "front", "behind")]
+                turned = turned_round(cam, s.joints_cam)
+                print("turned round (predicted body > 90 degrees from the true one): " + ", ".join(
+                    f"{v} {turned[views == v].mean():.3f} of {(views == v).sum()}" for v in ("side", "front", "behind")
+                    if (views == v).any()) + f"; all {turned.mean():.3f}")
             method = (f"CNN {dec}" + (" occl." if occluded else "") + (" +flip" if flip else "")
                       + (f" +{len(scales)} scales" if len(scales) > 1 else "") + (" +side" if side else ""))
             rows = [(label, method, metrics_3d(cam[sel], s.joints_cam[sel]) | metrics_2d(uv[sel], s.uv[sel], area[sel]))

@@ -20,7 +20,9 @@ Options combine with '+': prior+mesh:t+known. --speed also times warm-started fr
 Each variant without 'known' is also scored as `rgbddog predict` outputs it ('+blend': the guard and
 the blend with the network's joints, refine.sequence.combine_with_network), with the number of sequences
 it makes more than 5% worse than the network.
-Prints the tables, ms/frame of each variant, and the relative change of PA-MPJPE against the network.
+Prints the tables, ms/frame of each variant, and the relative change of PA-MPJPE against the network;
+with --list-worst, the sequences the blend makes more than 5% worse (dog, motion, how the dog is seen,
+the network, the fit alone and the blend).
 --no-flip and --scales set the network's passes as predict's options of the same names (profiles).
 """
 import argparse
@@ -33,7 +35,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_network import network_joints  # noqa: E402
+from bench_network import network_joints, view_of  # noqa: E402
 
 from rgbddog.body.dog import make_dog  # noqa: E402
 from rgbddog.body.shape_model import ShapeModel  # noqa: E402
@@ -83,6 +85,7 @@ def main():
     ap.add_argument("--speed", action="store_true", help="time warm-started frames (sequence minus its cold first frame)")
     ap.add_argument("--no-flip", action="store_true", help="the network without the mirrored pass (predict --no-flip)")
     ap.add_argument("--scales", default=",".join(f"{v:g}" for v in DEFAULT_SCALES), help="crop zooms (predict --scales)")
+    ap.add_argument("--list-worst", action="store_true", help="list the sequences the blend makes > 5%% worse")
     args = ap.parse_args()
     scales = tuple(float(v) for v in args.scales.split(","))
     torch.set_num_threads(2)
@@ -146,6 +149,18 @@ def main():
                                f"PA-PCK 3D {t['PA-PCK3D']['All']:.3f}; sequences > 5% worse than the network: "
                                f"{sum(w > 0.05 for w in per_seq)} of {len(per_seq)} (worst {100 * max(per_seq):+.1f}%)")
                 print(summary[-1], flush=True)
+                if args.list_worst:
+                    for sq, w in sorted(zip(np.unique(seq), per_seq), key=lambda p: -p[1]):
+                        if w <= 0.05:
+                            break
+                        sel = seq == sq
+                        i = np.flatnonzero(sel)[0]
+                        views = view_of(gt[sel])
+                        pa = [metrics_3d(j[sel], gt[sel])["PA-MPJPE"]["All"] for j in (cam_pred, out, combined)]
+                        print(f"    {100 * w:+6.1f}%  shard {arrays['shard'][i]} camera {arrays['camera'][i]}  "
+                              f"{arrays['dog'][i:i + 1].astype(str)[0]} {arrays['motion'][i:i + 1].astype(str)[0]}  {sel.sum()} frames, seen "
+                              f"{'/'.join(sorted(set(views)))}  network {pa[0]:.3f} fit {pa[1]:.3f} blend {pa[2]:.3f}"
+                              f"  flagged {flagged[sel].sum()}", flush=True)
     print(format_table(rows))
     print("\n".join(summary))
     if args.speed:

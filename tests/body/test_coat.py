@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from rgbddog.body.coat import coat_field, coated, joint_gain
+from rgbddog.body.coat import brushed, coat_field, coated, joint_gain
 from rgbddog.body.mesh import vertex_normals
 from rgbddog.body.dog import make_dog
 from rgbddog.body.params import load_params
@@ -40,3 +40,18 @@ def test_coat_field_is_in_unit_range_and_varies(dog):
     f = coat_field(dog.vertices_common, np.random.default_rng(3))
     assert f.min() == 0 and f.max() == 1 and f.std() > 0.1
     assert joint_gain().shape == (43,)
+
+
+def test_a_brush_thickens_the_tail_alone_most_along_its_middle(dog):
+    b = brushed(dog, 0.05, np.random.default_rng(0))
+    push = np.linalg.norm(b.vertices_common - dog.vertices_common, axis=1)
+    main_bone = dog.weights.argmax(1)
+    assert push.max() <= 0.05 + 1e-9
+    no_tail = dog.weights[:, JOINT_INDEX["tailBase"]:].sum(1) == 0
+    assert no_tail.sum() > 0.8 * len(push) and np.allclose(push[no_tail], 0.0)           # trunk, legs, head
+    mid = push[main_bone == JOINT_INDEX["tail3"]].mean()
+    assert mid > 0.03 and mid > 1.5 * push[main_bone == JOINT_INDEX["tailBase"]].mean()
+    out = np.sum((b.vertices_common - dog.vertices_common) * vertex_normals(dog.vertices_common, dog.faces), axis=1)
+    assert (out >= -1e-12).all()
+    assert np.allclose(b.neutral_joints, dog.neutral_joints) and b.faces is dog.faces
+    assert brushed(dog, 0.0, np.random.default_rng(0)) is dog

@@ -296,6 +296,35 @@ def test_a_coat_changes_our_dogs_surface_not_their_joints(tmp_path):
         DatasetConfig(**(cfg.__dict__ | {"coat_m": (0.05, 0.01)})).validate()
 
 
+def test_a_brush_of_a_tail_on_half_the_units_moves_the_tail_alone(tmp_path):
+    import h5py
+    from rgbddog.body.skeleton import JOINT_INDEX
+    from rgbddog.data.dataset import config_hash
+    cfg = DatasetConfig(**(SMALL | {"actions": ("walk",), "crop_size": 64})).validate()      # 2 units (mirrored)
+    brush = DatasetConfig(**(cfg.__dict__ | {"tail_brush": (0.1, 0.15)})).validate()
+    assert config_hash(cfg.__dict__) == config_hash(cfg.__dict__ | {"tail_brush": []})
+    assert config_hash(brush.__dict__) != config_hash(cfg.__dict__)
+    generate_dataset(cfg, tmp_path / "a", [0, 1])
+    generate_dataset(brush, tmp_path / "b", [0, 1])
+    brushed_units = 0
+    for k in (0, 1):
+        name = f"shard_{k:05d}.h5"
+        with h5py.File(tmp_path / "a" / name) as a, h5py.File(tmp_path / "b" / name) as b:
+            ja, jb = a["joints_cam"][:], b["joints_cam"][:]
+            tail = slice(JOINT_INDEX["tailBase"] + 1, None)        # the tail's root stays; its carriage changes
+            # the body within 1 cm (the stance and the feet are settled on the new dog, a few mm)
+            assert np.allclose(ja[:, :JOINT_INDEX["tailBase"] + 1], jb[:, :JOINT_INDEX["tailBase"] + 1], atol=0.01)
+            if "tail_brush_m" in b.attrs:
+                brushed_units += 1
+                assert b.attrs["tail_brush_m"] > 0.01
+                assert np.abs(ja[:, tail] - jb[:, tail]).max() > 0.05
+            else:
+                assert np.array_equal(ja, jb) and np.array_equal(a["depth"][:], b["depth"][:])
+    assert brushed_units == 1                                     # the seeded draw: unit 0 of these two
+    with pytest.raises(InputError, match="tail_brush"):
+        DatasetConfig(**(cfg.__dict__ | {"tail_brush": (0.2, 0.1)})).validate()
+
+
 def test_each_unit_draws_its_sensor_and_noise(tmp_path):
     import h5py
     from rgbddog.data.dataset import config_hash

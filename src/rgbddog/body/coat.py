@@ -10,6 +10,10 @@ by the vertex's skinning weights) times a seeded field of random waves at three 
 Skeleton, weights and faces are unchanged, so a coated dog keeps the template's topology and poses
 exactly as before: the coat is a rendering variant for training data, not a shape-model parameter
 (the PCA shape model is fitted to bodies without it). Units: metres, body frame (x left, y up, z forward).
+
+`brushed` adds a brush: the long, full fur of a fox's, a German shepherd's or a collie's tail, thin at
+the root, full along the middle, tapering to the tip (`BRUSH_PROFILE`), so the tail seen from behind is
+a broad shape hanging over the hind legs and not a thin stick. Same topology and joints.
 """
 from __future__ import annotations
 
@@ -28,6 +32,9 @@ REGION_GAIN = {"tail": 1.8, "lEar": 0.5, "rEar": 0.5, "neck": 1.5, "spine02": 1.
                "rToe": 0.3}
 #: wavelengths (m) of the coat's waves: the lie of the coat, tufts, strands
 COAT_SCALES_M = (0.15, 0.06, 0.025)
+#: a brush's fur along the tail, root to tip (tailBase, tail1 .. tail6, tailEnd), relative to its length
+BRUSH_PROFILE = {"tailBase": 0.25, "tail1": 0.6, "tail2": 0.9, "tail3": 1.0, "tail4": 1.0, "tail5": 0.9,
+                 "tail6": 0.7, "tailEnd": 0.4}
 
 
 def joint_gain() -> np.ndarray:
@@ -56,4 +63,16 @@ def coated(dog, length_m: float, rng: np.random.Generator):
     v = dog.vertices_common
     gain = np.asarray(dog.weights) @ joint_gain()
     push = length_m * gain * (0.3 + 0.7 * coat_field(v, rng))
+    return replace(dog, vertices_common=v + push[:, None] * vertex_normals(v, dog.faces))
+
+
+def brushed(dog, length_m: float, rng: np.random.Generator):
+    """The Dog with a brush of a tail: the tail's vertices (by skinning weight) pushed out along their
+    normals by length_m (m; a fox's ~0.04-0.06 at 0.4 m withers) x `BRUSH_PROFILE` x (0.7 + 0.3 x
+    `coat_field`), the rest unchanged. Apply after `coated` (the normals are the coat's)."""
+    if length_m <= 0:
+        return dog
+    v = dog.vertices_common
+    profile = np.array([BRUSH_PROFILE.get(n, 0.0) for n in JOINT_NAMES])
+    push = length_m * (np.asarray(dog.weights) @ profile) * (0.7 + 0.3 * coat_field(v, rng))
     return replace(dog, vertices_common=v + push[:, None] * vertex_normals(v, dog.faces))

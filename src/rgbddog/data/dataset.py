@@ -34,7 +34,7 @@ import re
 import socket
 import sys
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -88,6 +88,10 @@ class DatasetConfig:
     # a coat on our own dogs (not the external meshes): each unit draws a fur length log-uniformly from
     # [min, max] m (body.coat); empty: none, and the config's hash unchanged
     coat_m: tuple[float, ...] = ()
+    # a brush of a tail on half our own dogs' units (seeded): fur BRUSH x withers height long along the tail
+    # (body.coat.brushed; BRUSH drawn uniformly from [min, max], e.g. [0.06, 0.16]) on a long tail hanging
+    # low (carriage -70..20 degrees, length >= 0.8 x withers); empty: none, and the config's hash unchanged
+    tail_brush: tuple[float, ...] = ()
     # sensor variety: each unit draws its sensor (intrinsics) from `sensors` and its noise model from
     # `noises` (seeded); empty: `sensor` and `noise` for every unit, and the config's hash unchanged
     sensors: tuple[str, ...] = ()
@@ -111,7 +115,7 @@ class DatasetConfig:
         if unknown:
             raise InputError(f"dataset config: unknown key(s) {unknown}; valid: {sorted(known)}")
         for k in ("dogs", "actions", "captures", "test_dogs", "test_actions", "camera_distance", "camera_elevation",
-                  "external_meshes", "external_withers", "coat_m", "sensors", "noises"):
+                  "external_meshes", "external_withers", "coat_m", "tail_brush", "sensors", "noises"):
             if k in d:
                 d[k] = tuple(d[k])
         cfg = DatasetConfig(**d)
@@ -148,6 +152,9 @@ class DatasetConfig:
         if self.coat_m and not (len(self.coat_m) == 2 and 0 < self.coat_m[0] <= self.coat_m[1] <= 0.15):
             raise InputError(f"dataset config: coat_m must be [min, max] metres within 0..0.15, e.g. [0.003, 0.04]; "
                              f"got {list(self.coat_m)}")
+        if self.tail_brush and not (len(self.tail_brush) == 2 and 0 < self.tail_brush[0] <= self.tail_brush[1] <= 0.4):
+            raise InputError(f"dataset config: tail_brush must be [min, max] x withers height within 0..0.4, e.g. "
+                             f"[0.06, 0.16]; got {list(self.tail_brush)}")
         return self
 
     def units(self) -> list[tuple[str, str, bool]]:
@@ -232,7 +239,7 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
 _HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False,
-                  "coat_m": [], "sensors": [], "noises": [], "anatomy": 1}
+                  "coat_m": [], "tail_brush": [], "sensors": [], "noises": [], "anatomy": 1}
 _NOT_HASHED = ("note",)
 
 
@@ -367,12 +374,25 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
         extra_attrs["withers"] = scale * ext.withers_height
     else:
         dog = _cached_dog(dog_name, cfg.anatomy)
+        brush = 0.0
+        if cfg.tail_brush:
+            rng_brush = np.random.default_rng([cfg.seed, index, 29])
+            if rng_brush.uniform() < 0.5:
+                params = dog.params
+                brush = float(rng_brush.uniform(*cfg.tail_brush)) * params.withers_height
+                low_tail = replace(params, tail_carriage_deg=float(rng_brush.uniform(-70.0, 20.0)),
+                                   tail_length_ratio=max(params.tail_length_ratio, float(rng_brush.uniform(0.8, 1.1))))
+                dog = make_dog(low_tail.validate(), anatomy=cfg.anatomy)
+                extra_attrs["tail_brush_m"] = brush
         if cfg.coat_m:
             from ..body.coat import coated
             rng_coat = np.random.default_rng([cfg.seed, index, 23])
             length = float(np.exp(rng_coat.uniform(np.log(cfg.coat_m[0]), np.log(cfg.coat_m[1]))))
             dog = coated(dog, length, rng_coat)
             extra_attrs["coat_m"] = length
+        if brush > 0:
+            from ..body.coat import brushed
+            dog = brushed(dog, brush, np.random.default_rng([cfg.seed, index, 31]))
     if action.startswith(CLIP):
         # the file's own clip, its own skinning; our joints found on it per frame (motion.external_bind)
         from ..io.glb_skinned import clip_duration
