@@ -28,7 +28,8 @@ sphere round the dog's mean shared-joint position, `camera.orbit_pose`: distance
 rear), each at 15 degrees elevation, above = azimuth 90 at 70 degrees. Rendering: `eval.raycast` (Embree,
 `--supersample` sub-rays per pixel side) and `eval.tof_noise` (presets kinect_v2_tof, azure_nfov_tof with
 their own intrinsics), seeded per sequence and frame. Masks: the ray caster's dog label (`--masks true`),
-or none (`--masks auto`: predict finds the dog in the depth).
+or none (`--masks auto`: predict finds the dog in the depth). `--without-tail` (a diagnostic) renders the
+external meshes without their tails' faces (`tail_faces`), the joints unchanged.
 Prediction: `rgbddog.predict(depth (T, H, W) float32 m, the sensor's intrinsics, masks, model=..,
 prior=.., refine=mode, fps=30, frame="camera")` with the default ("best") profile otherwise: soft decoder,
 flip + 3 scales, side check. The network's output is the same in every mode (`Prediction.network_joints3d`),
@@ -167,8 +168,17 @@ def clip_times(family: str, duration: float, n: int, joints_at) -> np.ndarray:
     return np.minimum(start + k, duration)
 
 
-def external_sequence(path: Path, family: str, n: int) -> Sequence:
-    """A Quaternius file's clip for `family`, n frames at FPS, in our body frame at its WITHERS height."""
+def tail_faces(asset) -> np.ndarray:
+    """(F,) bool: the faces of the asset's tail (a vertex mostly skinned to bones named *tail*)."""
+    names = np.array([n.lower() for n in asset.node_names])[asset.skin_joints]
+    tail_slot = np.char.find(names, "tail") >= 0
+    on_tail = (asset.weights * tail_slot[asset.joints]).sum(1) > 0.5
+    return on_tail[asset.faces].any(1)
+
+
+def external_sequence(path: Path, family: str, n: int, without_tail: bool = False) -> Sequence:
+    """A Quaternius file's clip for `family`, n frames at FPS, in our body frame at its WITHERS height;
+    without_tail: the tail's faces (`tail_faces`) left out of the mesh (a diagnostic: the joints stay)."""
     from rgbddog.io.glb_skinned import clip_duration, pose_nodes, read_glb, skin_vertices
     from rgbddog.motion.external_rigs import (body_frame_transform, detect_rig, external_joints, rig_points,
                                               shared_joints, transform_points)
@@ -184,7 +194,8 @@ def external_sequence(path: Path, family: str, n: int) -> Sequence:
     worlds = [pose_nodes(asset, clip, float(t)) for t in times]
     verts = np.stack([transform_points(M, skin_vertices(asset, w)) for w in worlds])
     joints = np.stack([transform_points(M, external_joints(asset, rig, w, rp)) for w in worlds])
-    return Sequence(path.stem, family, clip.split("|")[-1], verts, asset.faces, joints, shared_joints(rig),
+    faces = asset.faces[~tail_faces(asset)] if without_tail else asset.faces
+    return Sequence(path.stem, family, clip.split("|")[-1], verts, faces, joints, shared_joints(rig),
                     WITHERS[path.stem])
 
 
@@ -585,6 +596,8 @@ def parse_args(argv=None):
     ap.add_argument("--supersample", type=int, default=2, help="ray-cast sub-rays per pixel side")
     ap.add_argument("--out", type=Path, default=Path("out/bench_ood"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--without-tail", action="store_true",
+                    help="diagnostic: the external meshes rendered without their tails (use another --out)")
     ap.add_argument("--in-dist-network", type=float, default=0.552)
     ap.add_argument("--in-dist-refined", type=float, default=0.511)
     args = ap.parse_args(argv)
@@ -610,7 +623,7 @@ def main(argv=None) -> None:
     models = {Path(m).stem: memo_network(load_model(m)) for m in args.models}
     prior = load_prior(prior_path())
     settings = {"version": CACHE_VERSION, "frames": args.frames, "seed": args.seed, "masks": args.masks,
-                "supersample": args.supersample}
+                "supersample": args.supersample} | ({"without_tail": True} if args.without_tail else {})
     pairs = plan(args)
     total = len(pairs) * len(args.views) * len(args.sensors)
     print(f"{len(pairs)} (item, family) pairs x {len(args.views)} views x {len(args.sensors)} sensors = {total} "
@@ -623,7 +636,7 @@ def main(argv=None) -> None:
         if not todo:
             continue
         t0 = time.perf_counter()
-        seq = (external_sequence(Path(args.meshes) / f"{item}.glb", family, args.frames) if item in WITHERS
+        seq = (external_sequence(Path(args.meshes) / f"{item}.glb", family, args.frames, args.without_tail) if item in WITHERS
                else procedural_sequence(item, family, args.frames, args.seed))
         print(f"{item} {family} ({seq.clip}): {args.frames} frames posed in {time.perf_counter() - t0:.1f} s", flush=True)
         for view, sensor in todo:
