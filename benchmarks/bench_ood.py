@@ -168,10 +168,11 @@ def clip_times(family: str, duration: float, n: int, joints_at) -> np.ndarray:
     return np.minimum(start + k, duration)
 
 
-def tail_faces(asset) -> np.ndarray:
-    """(F,) bool: the faces of the asset's tail (a vertex mostly skinned to bones named *tail*)."""
-    names = np.array([n.lower() for n in asset.node_names])[asset.skin_joints]
-    tail_slot = np.char.find(names, "tail") >= 0
+def tail_faces(asset, rig: str) -> np.ndarray:
+    """(F,) bool: the faces of the asset's tail (a vertex mostly skinned to `external_rigs.tail_bones`)."""
+    from rgbddog.motion.external_rigs import tail_bones
+    tail = set(tail_bones(asset, rig))
+    tail_slot = np.array([asset.node_names[n] in tail for n in asset.skin_joints])
     on_tail = (asset.weights * tail_slot[asset.joints]).sum(1) > 0.5
     return on_tail[asset.faces].any(1)
 
@@ -194,7 +195,7 @@ def external_sequence(path: Path, family: str, n: int, without_tail: bool = Fals
     worlds = [pose_nodes(asset, clip, float(t)) for t in times]
     verts = np.stack([transform_points(M, skin_vertices(asset, w)) for w in worlds])
     joints = np.stack([transform_points(M, external_joints(asset, rig, w, rp)) for w in worlds])
-    faces = asset.faces[~tail_faces(asset)] if without_tail else asset.faces
+    faces = asset.faces[~tail_faces(asset, rig)] if without_tail else asset.faces
     return Sequence(path.stem, family, clip.split("|")[-1], verts, faces, joints, shared_joints(rig),
                     WITHERS[path.stem])
 

@@ -195,3 +195,16 @@ def test_complete_joints_without_vertices():
     Y = complete_joints(X, "farm2018")
     assert np.isfinite(Y).all()
     assert np.array_equal(Y[shared_joints("farm2018")], X[shared_joints("farm2018")])
+
+
+@needs_meshes
+def test_the_tail_bones_of_each_rig():
+    from rgbddog.io.glb_skinned import read_glb
+    from rgbddog.motion.external_rigs import detect_rig, tail_bones
+    found = {}
+    for name in ("UAAP_Fox", "Pack2017_Cat", "Farm2018_Pug"):
+        asset = read_glb(MESHES / f"{name}.glb")
+        found[name] = tail_bones(asset, detect_rig(asset))
+    assert found["UAAP_Fox"][:2] == ("Tail1", "Tail2") and len(found["UAAP_Fox"]) >= 8
+    assert found["Pack2017_Cat"] == ("Bone.004", "Bone.005", "Bone.006", "Bone.007")
+    assert found["Farm2018_Pug"] == ()                           # its rig has no tail we map

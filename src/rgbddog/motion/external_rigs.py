@@ -147,6 +147,23 @@ def detect_rig(asset: SkinnedAsset) -> str:
     return found[0]
 
 
+def tail_bones(asset: SkinnedAsset, rig: str) -> tuple[str, ...]:
+    """The names of the bones the rig's tail is skinned to (its `Chain` walked down the asset's nodes);
+    () for a rig without a tail."""
+    if "tailEnd" not in _table(rig):
+        return ()
+    bones = _table(rig)["tailEnd"].bones
+    if not isinstance(bones, Chain):
+        return tuple(bones)
+    names = list(asset.node_names)
+    n = names.index(bones.start)
+    out = [bones.start]
+    while len(kids := np.nonzero(asset.node_parents == n)[0]) == 1:
+        n = int(kids[0])
+        out.append(names[n])
+    return tuple(out)
+
+
 def shared_joints(rig: str) -> np.ndarray:
     """(43,) bool: the joints the rig has a counterpart for."""
     table = _table(rig)
