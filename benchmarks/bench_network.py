@@ -58,6 +58,9 @@ def accuracy(model, arrays, occluded: bool, decoder="soft", flip=False, scales=(
     return cam, uv, s, area
 
 
+VIEWS = ("side", "front", "behind")
+
+
 def view_of(joints_cam: np.ndarray) -> np.ndarray:
     """(N, 43, 3) true camera-frame joints -> (N,) 'front' / 'side' / 'behind': how the dog is seen, by the
     angle between its body's forward axis (hips -> shoulders) and the camera's viewing axis (+z, OpenCV):
@@ -94,10 +97,10 @@ def main():
                 groups += [(d, dogs == d) for d in sorted(set(dogs))]
                 groups += [(f"[{m}]", motions == m) for m in sorted(set(motions))]
                 views = view_of(s.joints_cam)
-                groups += [(f"<{v}>", views == v) for v in ("side", "front", "behind")]
+                groups += [(f"<{v}>", views == v) for v in VIEWS]
                 turned = turned_round(cam, s.joints_cam)
                 print("turned round (predicted body > 90 degrees from the true one): " + ", ".join(
-                    f"{v} {turned[views == v].mean():.3f} of {(views == v).sum()}" for v in ("side", "front", "behind")
+                    f"{v} {turned[views == v].mean():.3f} of {(views == v).sum()}" for v in VIEWS
                     if (views == v).any()) + f"; all {turned.mean():.3f}")
             method = (f"CNN {dec}" + (" occl." if occluded else "") + (" +flip" if flip else "")
                       + (f" +{len(scales)} scales" if len(scales) > 1 else "") + (" +side" if side else ""))

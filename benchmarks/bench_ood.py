@@ -170,11 +170,8 @@ def clip_times(family: str, duration: float, n: int, joints_at) -> np.ndarray:
 
 def tail_faces(asset, rig: str) -> np.ndarray:
     """(F,) bool: the faces of the asset's tail (a vertex mostly skinned to `external_rigs.tail_bones`)."""
-    from rgbddog.motion.external_rigs import tail_bones
-    tail = set(tail_bones(asset, rig))
-    tail_slot = np.array([asset.node_names[n] in tail for n in asset.skin_joints])
-    on_tail = (asset.weights * tail_slot[asset.joints]).sum(1) > 0.5
-    return on_tail[asset.faces].any(1)
+    from rgbddog.motion.external_rigs import mostly_on, tail_bones
+    return mostly_on(asset, tail_bones(asset, rig))[asset.faces].any(1)
 
 
 def external_sequence(path: Path, family: str, n: int, without_tail: bool = False) -> Sequence:

@@ -99,8 +99,9 @@ def main():
     arrays = {k: v[order] for k, v in arrays.items()}
     seq = seq[order]
     gt = arrays["joints_cam"]
-    print(f"{args.split}: {len(gt)} frames in {len(np.unique(seq))} sequences, dogs {sorted(set(arrays['dog'].astype(str)))}")
-    known = {d: make_dog(_dog_params(d)) for d in sorted(set(arrays["dog"].astype(str)))}
+    dogs, motions = arrays["dog"].astype(str), arrays["motion"].astype(str)
+    print(f"{args.split}: {len(gt)} frames in {len(np.unique(seq))} sequences, dogs {sorted(set(dogs))}")
+    known = {d: make_dog(_dog_params(d)) for d in sorted(set(dogs))}
     base = FitConfig(lambda_2d=args.lambda_2d, iters_warm=args.iters_warm)
     rows, summary = [], []
     for occluded in (False, True):
@@ -123,7 +124,7 @@ def main():
                 idx = np.flatnonzero(seq == sq)
                 fr = arrays["intrinsics"][idx[0]]
                 if "known" in opts:
-                    dog = known[str(arrays["dog"][idx[0]])]
+                    dog = known[dogs[idx[0]]]
                 else:
                     dog, _ = estimate_dog(shape_model, cam_pred[idx], ~bad_frames(cam_pred[idx]), k=args.shape_k)
                 clouds = None
@@ -159,7 +160,7 @@ def main():
                         views = view_of(gt[sel])
                         pa = [metrics_3d(j[sel], gt[sel])["PA-MPJPE"]["All"] for j in (cam_pred, out, combined)]
                         print(f"    {100 * w:+6.1f}%  shard {arrays['shard'][i]} camera {arrays['camera'][i]}  "
-                              f"{arrays['dog'][i:i + 1].astype(str)[0]} {arrays['motion'][i:i + 1].astype(str)[0]}  {sel.sum()} frames, seen "
+                              f"{dogs[i]} {motions[i]}  {sel.sum()} frames, seen "
                               f"{'/'.join(sorted(set(views)))}  network {pa[0]:.3f} fit {pa[1]:.3f} blend {pa[2]:.3f}"
                               f"  flagged {flagged[sel].sum()}", flush=True)
     print(format_table(rows))

@@ -147,21 +147,31 @@ def detect_rig(asset: SkinnedAsset) -> str:
     return found[0]
 
 
+def chain_names(asset: SkinnedAsset, node: int) -> list[str]:
+    """The names of node `node` and its only-child descendants down to a leaf (what a `Chain` names)."""
+    out = [asset.node_names[node]]
+    while len(kids := np.nonzero(asset.node_parents == node)[0]) == 1:
+        node = int(kids[0])
+        out.append(asset.node_names[node])
+    return out
+
+
+def mostly_on(asset: SkinnedAsset, bones) -> np.ndarray:
+    """(V,) bool: the vertices with at least half their skinning weight on the bones named `bones`."""
+    slots = [k for k, n in enumerate(asset.skin_joints) if asset.node_names[n] in bones]
+    return np.where(np.isin(asset.joints, slots), asset.weights, 0.0).sum(1) >= 0.5
+
+
 def tail_bones(asset: SkinnedAsset, rig: str) -> tuple[str, ...]:
     """The names of the bones the rig's tail is skinned to (its `Chain` walked down the asset's nodes);
     () for a rig without a tail."""
-    if "tailEnd" not in _table(rig):
+    spec = _table(rig).get("tailEnd")
+    if spec is None:
         return ()
-    bones = _table(rig)["tailEnd"].bones
+    bones = spec.bones
     if not isinstance(bones, Chain):
         return tuple(bones)
-    names = list(asset.node_names)
-    n = names.index(bones.start)
-    out = [bones.start]
-    while len(kids := np.nonzero(asset.node_parents == n)[0]) == 1:
-        n = int(kids[0])
-        out.append(names[n])
-    return tuple(out)
+    return tuple(chain_names(asset, list(asset.node_names).index(bones.start)))
 
 
 def shared_joints(rig: str) -> np.ndarray:
@@ -222,10 +232,10 @@ class _Resolver:
 
     def _on_bones(self, bones: tuple[str, ...]) -> np.ndarray:
         """(V,) bool: vertices with at least half their weight on `bones`."""
-        slots = [k for k, n in enumerate(self.asset.skin_joints) if self.asset.node_names[n] in bones]
-        if len(slots) != len(bones):
+        skin = {self.asset.node_names[n] for n in self.asset.skin_joints}
+        if not set(bones) <= skin:
             raise InputError(f"{self.asset.source}: rig '{self.rig}': bones {bones} are not all skin joints")
-        on = np.where(np.isin(self.asset.joints, slots), self.asset.weights, 0.0).sum(1) >= 0.5
+        on = mostly_on(self.asset, bones)
         if not on.any():
             raise InputError(f"{self.asset.source}: rig '{self.rig}': no vertex is mostly on {bones}")
         return on
@@ -249,11 +259,7 @@ class _Resolver:
         out = []
         for p in points:
             if isinstance(p, Chain):
-                n = self._node(p.start)
-                out.append(self.asset.node_names[n])
-                while len(kids := np.nonzero(self.asset.node_parents == n)[0]) == 1:
-                    n = int(kids[0])
-                    out.append(self.asset.node_names[n])
+                out += chain_names(self.asset, self._node(p.start))
             else:
                 out.append(p)
         return out
