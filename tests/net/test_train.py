@@ -74,12 +74,13 @@ def test_ddp_two_processes_on_cpu(tiny_data, tmp_path):
     assert load_model(out / "model.safetensors") is not None and "val @ 4" in r.stderr
 
 
-def test_fine_tuning_with_the_coordinate_loss(tiny_data, tmp_path):
+def test_fine_tuning_with_the_coordinate_loss_and_the_depth_flip(tiny_data, tmp_path):
     base = dict(data=str(tiny_data), steps=2, batch_size=4, eval_every=2, val_every_kth_shard=2, val_samples=8,
                 warmup_steps=1)
     first = train(TrainConfig(out=str(tmp_path / "a"), **base), log=lambda s: None)
     msgs = []
-    train(TrainConfig(out=str(tmp_path / "b"), init_from=str(first), coord_weight=1e-3, **base), log=msgs.append)
+    train(TrainConfig(out=str(tmp_path / "b"), init_from=str(first), coord_weight=1e-3, depth_flip=0.5, **base),
+          log=msgs.append)
     assert any("starting from the weights" in m for m in msgs)
     # a wider model of the same layout starts from the narrow one's weights (model.widen_state) ...
     msgs = []

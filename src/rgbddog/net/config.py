@@ -136,6 +136,11 @@ class TrainConfig:
                 "added (0 = the renderer's exact masks). For a depth_only model (the mask only places the crop): "
                 "the reference depth moved by ~3 cm with this probability. Either way, for a model that sees "
                 "every reading, also walls behind the dog and the crop placed by a segmenter's box."})
+    depth_flip: float = field(default=0.0, metadata={
+        "help": "Probability (0-1) that a sample's coarse depth order is reversed, its outline kept "
+                "(net.train.flip_depth_order: a dog seen from behind becomes one seen from the front, left and "
+                "right swapped), so that the outline alone cannot tell front from back (0 = off; masked "
+                "relative-coded models only)."})
     coord_weight: float = field(default=0.0, metadata={
         "help": "> 0: add this x the local soft-argmax L1 (map pixels) to the heatmap MSE (0 = the paper's loss)."})
     init_from: str = field(default="", metadata={
@@ -173,6 +178,12 @@ class TrainConfig:
         _require(self.stop_at_step >= 0, f"--stop-at-step must be 0 (no stop) or more (got {self.stop_at_step})")
         _require(0 <= self.mask_augment <= 1,
                  f"--mask-augment must be a probability from 0 (off) to 1 (got {self.mask_augment})")
+        _require(0 <= self.depth_flip <= 1,
+                 f"--depth-flip must be a probability from 0 (off) to 1 (got {self.depth_flip})")
+        _require(self.depth_flip == 0 or (HourglassConfig.named(self.model).depth_coding == "relative"
+                                          and HourglassConfig.named(self.model).input == "masked"),
+                 f"--depth-flip needs a masked, relative-coded model (cpu_small, cpu_medium); '{self.model}' "
+                 "is not: leave --depth-flip out")
         _require(self.coord_weight >= 0 and math.isfinite(self.coord_weight),
                  f"--coord-weight must be 0 (off) or more (got {self.coord_weight})")
         # a resumed run ignores init_from, so it need not still exist then

@@ -143,6 +143,65 @@ def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
     return x, j
 
 
+# ---------------------------------------------------------------- the depth order reversed
+
+FLIP_BLEND_M = 0.02    # flip_depth_order: bones within ~2 cm of a reading's nearest share its depth
+
+def flip_depth_order(x: torch.Tensor, j: torch.Tensor, flip: torch.Tensor, metres_per_px: torch.Tensor,
+                     offset_range_mm: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Reverse the coarse depth order of the samples `flip` (B,) bool, keep their silhouettes.
+
+    x (B, C, S, S): relative-coded inputs (`data.targets.depth_input`: depth channels at 0, 2, ... each with
+    its reading flag after it); j (B, 43, 3): joints in input pixels, z coded over +-offset_range_mm;
+    metres_per_px (B,): the crop's scale (reference depth / (fx * crop a)).
+
+    Each reading is split into its nearest bone's depth there (3D, in metres: the bone's part of the
+    surface; the depths of bones about as near, `FLIP_BLEND_M`, blended in) and its offset from it (the body's thickness, its fur); the bones' depths are mirrored about
+    the reference, the offsets kept: d' = d - 2 (c - ref), so a dog walking away becomes one walking
+    towards the camera with the same outline, convex surfaces stay convex. The mirror swaps the dog's
+    sides, so left and right joints swap too (the same pose, mirrored, is a dog's pose). Then the inputs
+    and the joints are re-centred on the flipped readings' median, as `depth_input` centres a crop.
+
+    Why: with a tail hanging like a brush, an animal seen from behind has the outline of one seen from the
+    front; only the depth order (is the head nearer than the hips?) tells them apart, and these samples
+    have nothing else to go by (docs/network.md, run 7)."""
+    if not bool(flip.any()):
+        return x, j
+    x, j = x.clone(), j.clone()
+    S = x.shape[-1]
+    top = S - 1
+    half = top / 2
+    rng_m = offset_range_mm / 1000.0
+    g = torch.arange(S, dtype=torch.float32)
+    for b in torch.nonzero(flip)[:, 0].tolist():
+        mpp = float(metres_per_px[b])
+        # joints in metres: x, y from input pixels, z relative to the reference
+        jm = torch.stack([j[b, :, 0] * mpp, j[b, :, 1] * mpp, (j[b, :, 2] - half) / half * rng_m], -1)
+        shift = None
+        for d in range(0, x.shape[1], 2):
+            valid = x[b, d + 1] > 0
+            if not bool(valid.any()):
+                continue
+            rows, cols = torch.nonzero(valid, as_tuple=True)
+            pts = torch.stack([g[cols] * mpp, g[rows] * mpp, x[b, d][valid] * rng_m], -1)      # (M, 3) m
+            a = jm[torch.as_tensor(PARENTS[1:])]                                              # (42, 3)
+            ab = jm[1:] - a
+            pa = pts[:, None, :] - a
+            s = ((pa * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)          # (M, 42)
+            dist = (pa - s[..., None] * ab).norm(dim=-1)
+            # the nearest bones' depths blended (softmin over the distance): no seam where the nearest changes
+            w = torch.softmax(-(dist - dist.min(1, keepdim=True).values) / FLIP_BLEND_M, 1)
+            bone_z = (w * (a[:, 2] + s * ab[:, 2])).sum(1)                                    # c - ref (m)
+            flipped = x[b, d][valid] - 2.0 * bone_z / rng_m
+            if shift is None:           # the first depth channel's median re-centres all of them
+                shift = flipped.median()
+            x[b, d][valid] = (flipped - shift).clamp(-1.0, 1.0)
+        z = top - j[b, :, 2] - (0.0 if shift is None else float(shift) * half)
+        j[b, :, 2] = z
+        j[b] = j[b, torch.as_tensor(MIRROR)]
+    return x, j
+
+
 # ---------------------------------------------------------------- masks as segmenters make them
 
 #: Given that a sample's mask is degraded (probability TrainConfig.mask_augment), the chance of each
@@ -692,7 +751,7 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
         idx = _batch_indices(first, cfg.batch_size, N, cfg.seed)
         x = torch.from_numpy(train_set.inputs[idx])
         j = torch.from_numpy(train_set.joints_in[idx])
-        if cfg.augment or cfg.mask_augment > 0:
+        if cfg.augment or cfg.mask_augment > 0 or cfg.depth_flip > 0:
             gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step * world + rank)
             if cfg.mask_augment > 0 and mcfg.input == "depth_only":
                 geom = train_set.geometry(idx)
@@ -709,7 +768,10 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
             elif cfg.mask_augment > 0:       # first, in the crop the shard's geometry describes
                 geom = train_set.geometry(idx)
                 x, j = degrade_masks(x, j, geom, gen, cfg.mask_augment, mcfg)
+                x, j = _depth_flip(x, j, train_set, idx, gen, cfg, mcfg)    # still in the shard's crop
                 x, j = segmenter_box(x, j, x[:, 1] > 0, geom.crop[:, 0], gen, cfg.mask_augment)
+            else:
+                x, j = _depth_flip(x, j, train_set, idx, gen, cfg, mcfg)
             if cfg.augment:
                 x, j = augment(x, j, gen)
         target = target_maps(j.numpy(), mcfg).to(device)
@@ -749,6 +811,16 @@ def _train(cfg, mcfg, out, device, world, rank, train_set, val_set, N, log, ck) 
         save_model(model, out / "model.safetensors", card)
         log(f"saved {out / 'model.safetensors'} at step {step}")
     return out / "model.safetensors"
+
+
+def _depth_flip(x, j, train_set: Samples, idx, gen, cfg: TrainConfig, mcfg: HourglassConfig):
+    """`flip_depth_order` on each sample with probability cfg.depth_flip (no random draw when it is 0, so
+    runs without it see the batches they always did); x must still be in the shard's crop (its scale)."""
+    if cfg.depth_flip <= 0:
+        return x, j
+    flip = torch.rand(len(idx), generator=gen) < cfg.depth_flip
+    mpp = train_set.ref_depth[idx] / (train_set.intrinsics[idx, 0] * train_set.crop[idx, 0])
+    return flip_depth_order(x, j, flip, torch.as_tensor(mpp, dtype=torch.float32), mcfg.offset_range_mm)
 
 
 class _RunLock:
