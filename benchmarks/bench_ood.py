@@ -63,8 +63,9 @@ Acceptance lines (issue 15), per model and refinement:
 - side-view paw r (walking + running, side view) >= 0.85;
 - side-view PA-MPJPE (all families) <= 1.3 x the in-distribution test-split figure (--in-dist-network for
   refine none, --in-dist-refined for the others; defaults 0.552 / 0.511, the model card's);
-- better than static by >= 40 %: mean PA-MPJPE / mean static <= 0.6 over the walking and running
-  sequences (standing still, one pose IS the answer, so those are left out);
+- side-view better than static by >= 40 %: mean PA-MPJPE / mean static <= 0.6 over the side-view walking
+  and running sequences (standing still, one pose IS the answer, so those are left out; until session 18
+  this line took every view);
 - behind view: behind-view walking PA-MPJPE <= 1.3 x side-view walking; lying (lying and lying_side),
   sitting, head_low: the family's side-view PA-MPJPE <= 1.3 x side-view walking (one factor at a time).
 
@@ -522,13 +523,13 @@ def acceptance(rows, in_net: float, in_ref: float) -> str:
     for (model, mode), g in grouped(rows, ("model", "refine")).items():
         side = [r for r in g if r["view"] == "side"]
         side_walk = mean([r for r in side if r["family"] == "walking"], "PA-MPJPE")
-        moving = [r for r in g if r["family"] in MOVING]
+        moving = [r for r in side if r["family"] in MOVING]        # the issue's line is about side views
         st = mean(moving, "static_PA-MPJPE")
         ref = in_net if mode == "none" else in_ref
         lines.append(f"**{model}, refine {mode}**")
         lines.append(check("side views, paw-swing r (walking + running)", paw_mean(side), 0.85, below=False))
         lines.append(check(f"side views, PA-MPJPE vs 1.3 x in-distribution {ref:.3f}", mean(side, "PA-MPJPE"), 1.3 * ref))
-        lines.append(check("walking + running, PA-MPJPE / static (better by >= 40 %)",
+        lines.append(check("side views, walking + running, PA-MPJPE / static (better by >= 40 %)",
                            mean(moving, "PA-MPJPE") / st if st else None, 0.6))
         if side_walk is not None:
             behind = mean([r for r in g if r["view"] == "behind" and r["family"] == "walking"], "PA-MPJPE")
