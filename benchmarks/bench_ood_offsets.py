@@ -1,0 +1,79 @@
+"""How much of the out-of-distribution error is one constant offset per joint: read bench_ood.py's cached
+sequences and split each sequence's PA-MPJPE into the mean residual of each joint (after the per-frame
+Procrustes alignment: the same in every frame, e.g. where the artist's rig puts a shoulder inside the body
+against where our skeleton has it, or a bias of the network for that body) and what is left (the part
+that moves: how well the motion is followed).
+
+    python benchmarks/bench_ood_offsets.py --out out/bench_ood [--views side] [--families walking running]
+
+Per sequence (and the mean per model and refinement): PA-MPJPE in mm; "less offset" = the mean distance of
+the residuals from each joint's mean residual (mm); the same two for bench_ood's static baseline (the
+sequence's mean predicted pose on every frame); and moving ratio = less offset / the static's less offset
+(the static pose's residuals less their own mean are the motion it misses). bench_ood's "PA / static" is
+the same ratio without the offsets taken out: when most of both errors is the constant offset, that ratio
+stays near 1 however well the motion is followed.
+
+Units: millimetres (bench_ood's head units are per-frame scales; here the truth's own metres). Shared
+joints only, as bench_ood scores them (the rows' `shared` joints: those with a true position).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from rgbddog.eval.metrics import procrustes_align
+
+
+def offset_split(pred: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
+    """(F, J, 3) predicted and true joints (m) -> (PA-MPJPE, PA-MPJPE less each joint's mean residual), mm."""
+    residual = procrustes_align(pred, gt) - gt
+    full = np.linalg.norm(residual, axis=-1).mean()
+    less = np.linalg.norm(residual - residual.mean(0), axis=-1).mean()
+    return 1000 * float(full), 1000 * float(less)
+
+
+def static_pose(pred: np.ndarray) -> np.ndarray:
+    """bench_ood's static baseline: every frame moved onto the first by a similarity, their mean on every frame."""
+    onto_first = procrustes_align(pred, np.repeat(pred[:1], len(pred), 0))
+    return np.repeat(onto_first.mean(0, keepdims=True), len(pred), 0)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True, help="bench_ood.py's --out folder (its seqs/ cache is read)")
+    ap.add_argument("--views", default="side", help="comma-separated views (side, front, behind, above)")
+    ap.add_argument("--families", nargs="+", default=["walking", "running"])
+    args = ap.parse_args()
+    views = set(args.views.split(","))
+    summary: dict = {}
+    print("| model | refine | sequence | PA-MPJPE mm | less offset mm | static mm | static less offset mm | moving ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for meta in sorted(Path(args.out, "seqs").glob("*/*.json")):
+        rows = json.loads(meta.read_text())["rows"]
+        first = rows[0]
+        if first["view"] not in views or first["family"] not in args.families:
+            continue
+        arrays = np.load(meta.with_suffix(".npz"))
+        gt = arrays["gt"]
+        shared = np.isfinite(gt).all((0, 2))
+        for row in rows:
+            pred = arrays[f"pred_{row['refine']}"]
+            ok = np.isfinite(pred[:, shared]).all((1, 2))
+            p, g = pred[ok][:, shared], gt[ok][:, shared]
+            full, less = offset_split(p, g)
+            s_full, s_less = offset_split(static_pose(p), g)
+            print(f"| {row['model']} | {row['refine']} | {meta.stem} | {full:.1f} | {less:.1f} | {s_full:.1f} | "
+                  f"{s_less:.1f} | {less / s_less:.2f} |")
+            summary.setdefault((row["model"], row["refine"]), []).append((full, less, s_full, s_less))
+    print("\n| model | refine | sequences | PA-MPJPE mm | less offset mm | PA / static | moving ratio |")
+    print("|---|---|---|---|---|---|---|")
+    for (model, refine), vals in summary.items():
+        full, less, s_full, s_less = np.mean(vals, 0)
+        print(f"| {model} | {refine} | {len(vals)} | {full:.1f} | {less:.1f} | {full / s_full:.2f} | {less / s_less:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
