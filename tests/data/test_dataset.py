@@ -325,6 +325,28 @@ def test_a_brush_of_a_tail_on_half_the_units_moves_the_tail_alone(tmp_path):
         DatasetConfig(**(cfg.__dict__ | {"tail_brush": (0.2, 0.1)})).validate()
 
 
+def test_the_brushed_tails_carriage_is_configurable(tmp_path):
+    import h5py
+    from rgbddog.data.dataset import config_hash
+    cfg = DatasetConfig(**(SMALL | {"actions": ("walk",), "crop_size": 64, "tail_brush": (0.1, 0.15)})).validate()
+    up = DatasetConfig(**(cfg.__dict__ | {"tail_brush_carriage": (60.0, 80.0)})).validate()
+    assert config_hash(cfg.__dict__) == config_hash(cfg.__dict__ | {"tail_brush_carriage": []})
+    assert config_hash(up.__dict__) != config_hash(cfg.__dict__)
+    generate_dataset(cfg, tmp_path / "low", [0])            # unit 0 is brushed (the seeded draw above)
+    generate_dataset(up, tmp_path / "up", [0])
+    with h5py.File(tmp_path / "low" / "shard_00000.h5") as low, h5py.File(tmp_path / "up" / "shard_00000.h5") as h:
+        assert -70 <= low.attrs["tail_carriage_deg"] <= 20 and 60 <= h.attrs["tail_carriage_deg"] <= 80
+        # camera y is down: the standing tail's tip is higher (smaller y) above its root than the low one's
+        from rgbddog.body.skeleton import JOINT_INDEX
+        rise = lambda j: (j[:, JOINT_INDEX["tailBase"], 1] - j[:, -1, 1]).mean()
+        assert rise(h["joints_cam"][:]) > rise(low["joints_cam"][:]) + 0.05
+    for bad in ((10.0, -10.0), (0.0, 90.0), (30.0,)):
+        with pytest.raises(InputError, match="tail_brush_carriage"):
+            DatasetConfig(**(cfg.__dict__ | {"tail_brush_carriage": bad})).validate()
+    with pytest.raises(InputError, match="without tail_brush"):
+        DatasetConfig(**(SMALL | {"tail_brush_carriage": (0.0, 80.0)})).validate()
+
+
 def test_each_unit_draws_its_sensor_and_noise(tmp_path):
     import h5py
     from rgbddog.data.dataset import config_hash

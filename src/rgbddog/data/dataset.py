@@ -92,6 +92,9 @@ class DatasetConfig:
     # (body.coat.brushed; BRUSH drawn uniformly from [min, max], e.g. [0.06, 0.16]) on a long tail hanging
     # low (carriage -70..20 degrees, length >= 0.8 x withers); empty: none, and the config's hash unchanged
     tail_brush: tuple[float, ...] = ()
+    # the brushed tails' carriage, [min, max] degrees above horizontal within -80..80 (the root angle,
+    # body.params): e.g. [-70, 80] for tails hanging, level and standing up; empty: -70..20, hash unchanged
+    tail_brush_carriage: tuple[float, ...] = ()
     # sensor variety: each unit draws its sensor (intrinsics) from `sensors` and its noise model from
     # `noises` (seeded); empty: `sensor` and `noise` for every unit, and the config's hash unchanged
     sensors: tuple[str, ...] = ()
@@ -115,7 +118,8 @@ class DatasetConfig:
         if unknown:
             raise InputError(f"dataset config: unknown key(s) {unknown}; valid: {sorted(known)}")
         for k in ("dogs", "actions", "captures", "test_dogs", "test_actions", "camera_distance", "camera_elevation",
-                  "external_meshes", "external_withers", "coat_m", "tail_brush", "sensors", "noises"):
+                  "external_meshes", "external_withers", "coat_m", "tail_brush", "tail_brush_carriage", "sensors",
+                  "noises"):
             if k in d:
                 d[k] = tuple(d[k])
         cfg = DatasetConfig(**d)
@@ -155,6 +159,13 @@ class DatasetConfig:
         if self.tail_brush and not (len(self.tail_brush) == 2 and 0 < self.tail_brush[0] <= self.tail_brush[1] <= 0.4):
             raise InputError(f"dataset config: tail_brush must be [min, max] x withers height within 0..0.4, e.g. "
                              f"[0.06, 0.16]; got {list(self.tail_brush)}")
+        c = self.tail_brush_carriage
+        if c and not (len(c) == 2 and -80 <= c[0] <= c[1] <= 80):
+            raise InputError(f"dataset config: tail_brush_carriage must be [min, max] degrees within -80..80, e.g. "
+                             f"[-70, 80]; got {list(c)}")
+        if c and not self.tail_brush:
+            raise InputError("dataset config: tail_brush_carriage without tail_brush does nothing: give tail_brush "
+                             "too (e.g. [0.06, 0.16]) or leave tail_brush_carriage out")
         return self
 
     def units(self) -> list[tuple[str, str, bool]]:
@@ -239,7 +250,7 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
 _HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False,
-                  "coat_m": [], "tail_brush": [], "sensors": [], "noises": [], "anatomy": 1}
+                  "coat_m": [], "tail_brush": [], "tail_brush_carriage": [], "sensors": [], "noises": [], "anatomy": 1}
 _NOT_HASHED = ("note",)
 
 
@@ -380,10 +391,12 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
             if rng_brush.uniform() < 0.5:
                 params = dog.params
                 brush = float(rng_brush.uniform(*cfg.tail_brush)) * params.withers_height
-                low_tail = replace(params, tail_carriage_deg=float(rng_brush.uniform(-70.0, 20.0)),
-                                   tail_length_ratio=max(params.tail_length_ratio, float(rng_brush.uniform(0.8, 1.1))))
-                dog = make_dog(low_tail.validate(), anatomy=cfg.anatomy)
+                carriage = float(rng_brush.uniform(*(cfg.tail_brush_carriage or (-70.0, 20.0))))
+                long_tail = replace(params, tail_carriage_deg=carriage,
+                                    tail_length_ratio=max(params.tail_length_ratio, float(rng_brush.uniform(0.8, 1.1))))
+                dog = make_dog(long_tail.validate(), anatomy=cfg.anatomy)
                 extra_attrs["tail_brush_m"] = brush
+                extra_attrs["tail_carriage_deg"] = carriage
         if cfg.coat_m:
             from ..body.coat import coated
             rng_coat = np.random.default_rng([cfg.seed, index, 23])
