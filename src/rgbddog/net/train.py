@@ -143,6 +143,17 @@ def augment(x: torch.Tensor, j: torch.Tensor, gen: torch.Generator):
     return x, j
 
 
+def _bone_projections(points: torch.Tensor, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(M, 3) points and the joints (M, 43, 3) of each point's dog, or (43, 3) one dog's (m) -> per point
+    and bone (parent -> child segment b, child joint b + 1): the segment parameter of the nearest point on it
+    (M, 42), 0 at the parent, 1 at the child, and the distance to it (M, 42) m."""
+    a = joints[..., torch.as_tensor(PARENTS[1:]), :]                   # (M, 42, 3) or (42, 3) bone starts
+    ab = joints[..., 1:, :] - a
+    pa = points[:, None, :] - a
+    s = ((pa * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)
+    return s, (pa - s[..., None] * ab).norm(dim=-1)
+
+
 # ---------------------------------------------------------------- the depth order reversed
 
 FLIP_BLEND_M = 0.02    # flip_depth_order: bones within ~2 cm of a reading's nearest share its depth
@@ -184,14 +195,11 @@ def flip_depth_order(x: torch.Tensor, j: torch.Tensor, flip: torch.Tensor, metre
                 continue
             rows, cols = torch.nonzero(valid, as_tuple=True)
             pts = torch.stack([g[cols] * mpp, g[rows] * mpp, x[b, d][valid] * rng_m], -1)      # (M, 3) m
-            a = jm[torch.as_tensor(PARENTS[1:])]                                              # (42, 3)
-            ab = jm[1:] - a
-            pa = pts[:, None, :] - a
-            s = ((pa * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)          # (M, 42)
-            dist = (pa - s[..., None] * ab).norm(dim=-1)
+            s, dist = _bone_projections(pts, jm)                                              # (M, 42) each
             # the nearest bones' depths blended (softmin over the distance): no seam where the nearest changes
             w = torch.softmax(-(dist - dist.min(1, keepdim=True).values) / FLIP_BLEND_M, 1)
-            bone_z = (w * (a[:, 2] + s * ab[:, 2])).sum(1)                                    # c - ref (m)
+            z0 = jm[torch.as_tensor(PARENTS[1:]), 2]
+            bone_z = (w * (z0 + s * (jm[1:, 2] - z0))).sum(1)                                 # c - ref (m)
             flipped = x[b, d][valid] - 2.0 * bone_z / rng_m
             if shift is None:           # the first depth channel's median re-centres all of them
                 shift = flipped.median()
@@ -310,14 +318,8 @@ def _decode(x0: torch.Tensor, ref: torch.Tensor, mcfg: HourglassConfig) -> torch
 def _nearest_bone(points: torch.Tensor, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """(M, 3) points and (M, 43, 3) the joints of each point's dog (m) -> (M,) the child joint of the
     nearest bone (parent -> child segment) and the distance to it (m): a crude part labelling."""
-    child = torch.arange(1, NUM_JOINTS)
-    a = joints[:, torch.as_tensor(PARENTS[1:])]                        # (M, 42, 3) bone starts
-    ab = joints[:, child] - a
-    pa = points[:, None, :] - a
-    s = ((pa * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)
-    d = (pa - s[..., None] * ab).norm(dim=-1)                          # (M, 42)
-    best_d, k = d.min(1)
-    return child[k], best_d
+    best_d, k = _bone_projections(points, joints)[1].min(1)
+    return k + 1, best_d
 
 
 def _layers_for(radius: torch.Tensor) -> int:
