@@ -282,6 +282,13 @@ METRIC_KEYS = ("PA-MPJPE", "PA-PCK3D", "MPJPE_root_hu", "MPJPE_root_mm", "paw_r"
                "ratio")
 
 
+def static_pose(pred: np.ndarray) -> np.ndarray:
+    """(F, J, 3) predicted joints -> the static baseline (F, J, 3): every frame moved onto the first by a
+    Procrustes similarity, their mean pose on every frame."""
+    onto_first = procrustes_align(pred, np.repeat(pred[:1], len(pred), 0))
+    return np.repeat(onto_first.mean(0, keepdims=True), len(pred), 0)
+
+
 def sequence_metrics(pred: np.ndarray, gt: np.ndarray, shared: np.ndarray) -> dict:
     """Predicted and true (F, 43, 3) camera-frame joints (metres), the rig's shared joints -> the row's
     metrics (module docstring): head units from the true head bone; Procrustes on the shared joints."""
@@ -291,9 +298,7 @@ def sequence_metrics(pred: np.ndarray, gt: np.ndarray, shared: np.ndarray) -> di
     p, g = pred[:, shared] * s, gt[:, shared] * s                  # the root is the first shared joint
     pa = np.linalg.norm(procrustes_align(p, g) - g, axis=-1)
     root = np.linalg.norm((p - p[:, :1]) - (g - g[:, :1]), axis=-1)
-    raw = pred[:, shared]
-    onto_first = procrustes_align(raw, np.repeat(raw[:1], len(raw), 0))
-    static = np.repeat(onto_first.mean(0, keepdims=True), len(raw), 0) * s
+    static = static_pose(pred[:, shared]) * s
     static_pa = np.linalg.norm(procrustes_align(static, g) - g, axis=-1)
     legs = paw_swing_correlation(pred, gt)
     return {"PA-MPJPE": float(pa.mean()), "PA-PCK3D": float((pa <= 1.0).mean()),

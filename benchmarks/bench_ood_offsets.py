@@ -20,11 +20,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from rgbddog.eval.metrics import procrustes_align
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_ood import static_pose  # noqa: E402
+
+from rgbddog.eval.metrics import procrustes_align  # noqa: E402
 
 
 def offset_split(pred: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
@@ -33,12 +37,6 @@ def offset_split(pred: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
     full = np.linalg.norm(residual, axis=-1).mean()
     less = np.linalg.norm(residual - residual.mean(0), axis=-1).mean()
     return 1000 * float(full), 1000 * float(less)
-
-
-def static_pose(pred: np.ndarray) -> np.ndarray:
-    """bench_ood's static baseline: every frame moved onto the first by a similarity, their mean on every frame."""
-    onto_first = procrustes_align(pred, np.repeat(pred[:1], len(pred), 0))
-    return np.repeat(onto_first.mean(0, keepdims=True), len(pred), 0)
 
 
 def main():

@@ -180,8 +180,8 @@ class TrainConfig:
                  f"--mask-augment must be a probability from 0 (off) to 1 (got {self.mask_augment})")
         _require(0 <= self.depth_flip <= 1,
                  f"--depth-flip must be a probability from 0 (off) to 1 (got {self.depth_flip})")
-        _require(self.depth_flip == 0 or (HourglassConfig.named(self.model).depth_coding == "relative"
-                                          and HourglassConfig.named(self.model).input == "masked"),
+        mcfg = HourglassConfig.named(self.model)
+        _require(self.depth_flip == 0 or (mcfg.depth_coding == "relative" and mcfg.input == "masked"),
                  f"--depth-flip needs a masked, relative-coded model (cpu_small, cpu_medium); '{self.model}' "
                  "is not: leave --depth-flip out")
         _require(self.coord_weight >= 0 and math.isfinite(self.coord_weight),

@@ -158,6 +158,7 @@ def _bone_projections(points: torch.Tensor, joints: torch.Tensor) -> tuple[torch
 
 FLIP_BLEND_M = 0.02    # flip_depth_order: bones within ~2 cm of a reading's nearest share its depth
 
+
 def flip_depth_order(x: torch.Tensor, j: torch.Tensor, flip: torch.Tensor, metres_per_px: torch.Tensor,
                      offset_range_mm: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Reverse the coarse depth order of the samples `flip` (B,) bool, keep their silhouettes.
@@ -167,8 +168,9 @@ def flip_depth_order(x: torch.Tensor, j: torch.Tensor, flip: torch.Tensor, metre
     metres_per_px (B,): the crop's scale (reference depth / (fx * crop a)).
 
     Each reading is split into its nearest bone's depth there (3D, in metres: the bone's part of the
-    surface; the depths of bones about as near, `FLIP_BLEND_M`, blended in) and its offset from it (the body's thickness, its fur); the bones' depths are mirrored about
-    the reference, the offsets kept: d' = d - 2 (c - ref), so a dog walking away becomes one walking
+    surface; the depths of bones about as near, `FLIP_BLEND_M`, blended in) and its offset from it (the
+    body's thickness, its fur); the bones' depths are mirrored about the reference, the offsets kept:
+    d' = d - 2 (c - ref), so a dog walking away becomes one walking
     towards the camera with the same outline, convex surfaces stay convex. The mirror swaps the dog's
     sides, so left and right joints swap too (the same pose, mirrored, is a dog's pose). Then the inputs
     and the joints are re-centred on the flipped readings' median, as `depth_input` centres a crop.
@@ -188,6 +190,7 @@ def flip_depth_order(x: torch.Tensor, j: torch.Tensor, flip: torch.Tensor, metre
         mpp = float(metres_per_px[b])
         # joints in metres: x, y from input pixels, z relative to the reference
         jm = torch.stack([j[b, :, 0] * mpp, j[b, :, 1] * mpp, (j[b, :, 2] - half) / half * rng_m], -1)
+        z_start = jm[torch.as_tensor(PARENTS[1:]), 2]                                         # (42,) bone starts
         shift = None
         for d in range(0, x.shape[1], 2):
             valid = x[b, d + 1] > 0
@@ -198,14 +201,12 @@ def flip_depth_order(x: torch.Tensor, j: torch.Tensor, flip: torch.Tensor, metre
             s, dist = _bone_projections(pts, jm)                                              # (M, 42) each
             # the nearest bones' depths blended (softmin over the distance): no seam where the nearest changes
             w = torch.softmax(-(dist - dist.min(1, keepdim=True).values) / FLIP_BLEND_M, 1)
-            z0 = jm[torch.as_tensor(PARENTS[1:]), 2]
-            bone_z = (w * (z0 + s * (jm[1:, 2] - z0))).sum(1)                                 # c - ref (m)
+            bone_z = (w * (z_start + s * (jm[1:, 2] - z_start))).sum(1)                       # c - ref (m)
             flipped = x[b, d][valid] - 2.0 * bone_z / rng_m
             if shift is None:           # the first depth channel's median re-centres all of them
                 shift = flipped.median()
             x[b, d][valid] = (flipped - shift).clamp(-1.0, 1.0)
-        z = top - j[b, :, 2] - (0.0 if shift is None else float(shift) * half)
-        j[b, :, 2] = z
+        j[b, :, 2] = top - j[b, :, 2] - (0.0 if shift is None else float(shift) * half)
         j[b] = j[b, torch.as_tensor(MIRROR)]
     return x, j
 
