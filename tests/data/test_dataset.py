@@ -347,6 +347,31 @@ def test_the_brushed_tails_carriage_is_configurable(tmp_path):
         DatasetConfig(**(SMALL | {"tail_brush_carriage": (0.0, 80.0)})).validate()
 
 
+def test_leg_jitter_moves_the_legs_and_is_checked(tmp_path):
+    """"leg_jitter": each leg of our motions moves by its own change (motion.poseset.jitter_legs); 0 or absent,
+    the config's hash is as before the field; the shard says how much; bad values: one-line errors."""
+    import h5py
+    from rgbddog.data.dataset import config_hash
+    cfg = DatasetConfig(**(SMALL | {"actions": ("walk",), "crop_size": 64, "mirror": False})).validate()
+    moved = DatasetConfig(**(cfg.__dict__ | {"leg_jitter": 0.8})).validate()
+    assert config_hash(cfg.__dict__) == config_hash({k: v for k, v in cfg.__dict__.items() if k != "leg_jitter"})
+    assert config_hash(moved.__dict__) != config_hash(cfg.__dict__)
+    generate_dataset(cfg, tmp_path / "plain", [0])
+    generate_dataset(moved, tmp_path / "moved", [0])
+    with h5py.File(tmp_path / "plain" / "shard_00000.h5") as a, h5py.File(tmp_path / "moved" / "shard_00000.h5") as b:
+        assert "leg_jitter" not in a.attrs and b.attrs["leg_jitter"] == 0.8
+        ja, jb = a["joints_cam"][:], b["joints_cam"][:]
+        assert ja.shape == jb.shape
+        from rgbddog.body.skeleton import JOINT_INDEX
+        paw = JOINT_INDEX["lToe"]
+        assert np.abs((ja[:, paw] - ja[:, 0]) - (jb[:, paw] - jb[:, 0])).max() > 0.01     # a hind paw moved
+        np.testing.assert_allclose(ja[:, JOINT_INDEX["head"]] - ja[:, 0], jb[:, JOINT_INDEX["head"]] - jb[:, 0],
+                                   atol=1e-5)                                           # the head did not
+    for bad in (-0.1, 2.0, "big", True):
+        with pytest.raises(InputError, match="leg_jitter"):
+            DatasetConfig(**(cfg.__dict__ | {"leg_jitter": bad})).validate()
+
+
 def test_each_unit_draws_its_sensor_and_noise(tmp_path):
     import h5py
     from rgbddog.data.dataset import config_hash

@@ -88,3 +88,35 @@ def test_prior_features_exclude_ears(generated):
     # the 83 degrees of freedom the paper's prior sees, as quaternions + shoulder translations
     from rgbddog.body.skeleton import dof_table, JOINT_NAMES
     assert sum(dof_table()[JOINT_NAMES[j]] for j in PRIOR_JOINTS) + 6 == 83
+
+
+def test_jitter_legs_moves_each_leg_alone_within_the_ranges(dogs, generated):
+    """Leg jitter (a training augmentation): only the legs' joints turn, each leg by its own change, no joint
+    past its anatomical range (or past where the motion already had it), no paw below the frame's lowest paw
+    before; amplitude 0 gives the motion back; the same seed the same motion."""
+    from rgbddog.body.rotations import matrix_to_rotvec, quat_to_matrix
+    from rgbddog.body.skeleton import LEG_CHAINS
+    from rgbddog.motion.poseset import jitter_legs
+    dog = dogs["beagle"]
+    m, _ = generated["walk"]
+    out = jitter_legs(m, dog.neutral_quats, 0.8, np.random.default_rng(1))
+    again = jitter_legs(m, dog.neutral_quats, 0.8, np.random.default_rng(1))
+    np.testing.assert_array_equal(out.quats, again.quats)
+    np.testing.assert_allclose(jitter_legs(m, dog.neutral_quats, 0.0, np.random.default_rng(1)).joints(), m.joints(),
+                               atol=1e-9)
+    legs = sorted(j for pair in LEG_CHAINS for chain in pair for j in chain)
+    others = [j for j in range(43) if j not in legs]
+    np.testing.assert_array_equal(out.quats[:, others], m.quats[:, others])
+    neutral = quat_to_matrix(dog.neutral_quats)
+    omega = lambda q: matrix_to_rotvec(np.swapaxes(neutral, -1, -2)[None] @ quat_to_matrix(q))
+    before, after, lim = omega(m.quats), omega(out.quats), rotation_limits()
+    lo, hi = np.minimum(lim[..., 0], before), np.maximum(lim[..., 1], before)
+    assert (after >= lo - 1e-6).all() and (after <= hi + 1e-6).all()
+    assert np.abs(after - before).max() > 0.3                          # the legs did move
+    paws = [chain[-1] for pair in LEG_CHAINS for chain in pair]
+    assert (out.joints()[:, paws, 1].min(1) >= m.joints()[:, paws, 1].min(1) - 1e-9).all()
+    # each leg has its own change: the four paws' moves (from the root) are not one another's
+    rel = lambda mo: mo.joints()[:, paws] - mo.joints()[:, :1]
+    change = np.linalg.norm(rel(out) - rel(m), axis=-1)              # (F, 4)
+    corr = np.corrcoef(change.T)
+    assert np.abs(corr[np.triu_indices(4, 1)]).max() < 0.95

@@ -99,6 +99,11 @@ class DatasetConfig:
     # `noises` (seeded); empty: `sensor` and `noise` for every unit, and the config's hash unchanged
     sensors: tuple[str, ...] = ()
     noises: tuple[str, ...] = ()
+    # each leg of our own motions (generated and retargeted; not the external files' own clips) moves by its
+    # own smooth random change of up to this many radians at the hip / shoulder, elbow / stifle, carpus /
+    # hock, within the anatomical ranges (`motion.poseset.jitter_legs`), so that no leg's place follows from
+    # the gait's pattern; 0: none, and the config's hash unchanged
+    leg_jitter: float = 0.0
     # the procedural dogs' generator (presets and random dogs; not the external meshes): 1 the dogs of the
     # training data in use, 2 the revised anatomy of docs/anatomy.md; 1 leaves the config's hash unchanged
     anatomy: int = 1
@@ -163,6 +168,9 @@ class DatasetConfig:
         if c and not (len(c) == 2 and -80 <= c[0] <= c[1] <= 80):
             raise InputError(f"dataset config: tail_brush_carriage must be [min, max] degrees within -80..80, e.g. "
                              f"[-70, 80]; got {list(c)}")
+        if isinstance(self.leg_jitter, bool) or not isinstance(self.leg_jitter, (int, float)) \
+                or not 0 <= self.leg_jitter <= 1.5:
+            raise InputError(f"dataset config: leg_jitter must be radians within 0..1.5, e.g. 0.8; got {self.leg_jitter!r}")
         if c and not self.tail_brush:
             raise InputError("dataset config: tail_brush_carriage without tail_brush does nothing: give tail_brush "
                              "too (e.g. [0.06, 0.16]) or leave tail_brush_carriage out")
@@ -250,7 +258,7 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
 _HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False,
-                  "coat_m": [], "tail_brush": [], "tail_brush_carriage": [], "sensors": [], "noises": [], "anatomy": 1}
+                  "coat_m": [], "tail_brush": [], "tail_brush_carriage": [], "sensors": [], "noises": [], "anatomy": 1, "leg_jitter": 0}
 _NOT_HASHED = ("note",)
 
 
@@ -438,6 +446,10 @@ def _build_shard(cfg: DatasetConfig, index: int, out_dir: Path) -> Path:
         motion, props = generate(dog, ActionSpec(action, cfg.seconds, seed=cfg.seed + index))
         clip = action
     if clip_views is None:
+        if cfg.leg_jitter > 0:
+            from ..motion.poseset import jitter_legs
+            motion = jitter_legs(motion, dog.neutral_quats, cfg.leg_jitter, np.random.default_rng([cfg.seed, index, 37]))
+            extra_attrs["leg_jitter"] = cfg.leg_jitter
         if mirrored:
             motion = mirror_motion(motion)
             props = tuple(type(b)((-b.centre[0], b.centre[1], b.centre[2]), b.size) for b in props)

@@ -1,14 +1,15 @@
 """Pose-set tools of the paper's Sec. 3.4: mirroring and near-duplicate removal (the features
-the prior learns from are `prior.features`).
+the prior learns from are `prior.features`); and leg jitter, a training-data augmentation.
 
-Rotations are local unit quaternions (w, x, y, z) of our 43-joint skeleton.
+Rotations are local unit quaternions (w, x, y, z) of our 43-joint skeleton; world frame y up, metres.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..body.skeleton import MIRROR
+from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, MIRROR, rotation_limits
 from ..body.motion import Motion
+from ..body.rotations import matrix_to_quat, matrix_to_rotvec, quat_to_matrix, rotvec_to_matrix
 
 
 def mirror_quats(quats: np.ndarray) -> np.ndarray:
@@ -26,6 +27,61 @@ def mirror_motion(motion: Motion) -> Motion:
     flip = np.array([-1.0, 1.0, 1.0])
     return Motion(motion.offsets[MIRROR] * flip, mirror_quats(motion.quats), motion.root_pos * flip,
                   motion.translations[:, MIRROR] * flip, motion.frame_time)
+
+
+#: the leg joints leg jitter moves and each one's peak change per body axis (x flexes; y, z abduct and
+#: twist), as fractions of the amplitude: the hip, shoulder, elbow, stifle, carpus and hock
+_JITTER_SHARE = {"Arm": (1.0, 0.3, 0.3), "Forearm": (1.0, 0, 0), "Wrist": (1.0, 0, 0),
+                 "Leg": (1.0, 0.3, 0.3), "LowerLeg": (1.0, 0, 0), "Ankle": (1.0, 0, 0)}
+
+
+def jitter_legs(motion: Motion, neutral_quats: np.ndarray, amplitude: float, rng: np.random.Generator) -> Motion:
+    """A motion (frame_time s) whose four legs each move by their own smooth random change (peak amplitude
+    radians of flexion at each of the leg's hip / shoulder, elbow / stifle, carpus / hock, a third of it
+    sideways at the hip and shoulder), kept within the joints' anatomical ranges (`rotation_limits`;
+    a joint already beyond them is not pushed farther), the root raised where a leg reaches below the
+    lowest paw of the frame before (the floor is y = 0). Why: mocap and generated gaits move the legs in
+    a few fixed patterns, and a network trained on them alone learns where a leg should be from where the
+    others are; with each leg free it has to read each leg from the depth (a far hind leg in an unusual
+    place was put on the near one: docs/network.md). neutral_quats (43, 4): the dog's stance, so that a
+    joint's rotation is neutral x exp(omega) as in `motion.ik`. Each leg's change is a sum of two
+    sinusoids, 0.3-1.5 Hz, random phases, its size drawn from 0.3-1 x amplitude."""
+    F = motion.num_frames
+    t = np.arange(F) * motion.frame_time
+    limits = rotation_limits()
+    neutral = quat_to_matrix(np.asarray(neutral_quats, float))
+    R = quat_to_matrix(motion.quats)
+    omega = matrix_to_rotvec(np.swapaxes(neutral, -1, -2)[None] @ R)          # (F, 43, 3)
+    new, moved_joints = omega.copy(), []
+    for chain in (c for pair in LEG_CHAINS for c in pair):
+        size = amplitude * rng.uniform(0.3, 1.0)
+        for j in chain:
+            share = _JITTER_SHARE.get(_base_name(j))
+            if share is None:
+                continue
+            moved_joints.append(j)
+            for axis in range(3):
+                if share[axis] == 0:
+                    continue
+                freq, phase = rng.uniform(0.3, 1.5, 2), rng.uniform(0, 2 * np.pi, 2)
+                wave = 0.5 * np.sin(2 * np.pi * freq[:, None] * t + phase[:, None]).sum(0)
+                lo = np.minimum(limits[j, axis, 0], omega[:, j, axis])
+                hi = np.maximum(limits[j, axis, 1], omega[:, j, axis])
+                new[:, j, axis] = np.clip(omega[:, j, axis] + size * share[axis] * wave, lo, hi)
+    quats = np.array(motion.quats, float)
+    quats[:, moved_joints] = matrix_to_quat(neutral[moved_joints][None] @ rotvec_to_matrix(new[:, moved_joints]))
+    paws = [c[-1] for pair in LEG_CHAINS for c in pair]
+    before = motion.joints()[:, paws, 1].min(1)
+    moved = Motion(motion.offsets, quats, motion.root_pos, motion.translations, motion.frame_time)
+    lift = np.maximum(before - moved.joints()[:, paws, 1].min(1), 0.0)
+    return Motion(motion.offsets, quats, motion.root_pos + lift[:, None] * [0.0, 1.0, 0.0], motion.translations,
+                  motion.frame_time)
+
+
+def _base_name(joint: int) -> str:
+    """'lArm' -> 'Arm' (a side's joint by its name without the side), 'neck01' -> 'neck01'."""
+    name = JOINT_NAMES[joint]
+    return name[1:] if name[0] in "lr" and name[1].isupper() else name
 
 
 def pose_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
