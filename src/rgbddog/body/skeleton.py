@@ -113,10 +113,15 @@ LEG_CHAINS: tuple[tuple[list[int], list[int]], ...] = tuple(
 TRANSLATING_JOINTS = tuple(JOINT_INDEX[n] for n in ("lShoulder", "rShoulder", "lEarInner", "rEarInner"))
 EAR_JOINTS = tuple(JOINT_INDEX[n] for n in ("lEarInner", "lEarOuter", "rEarInner", "rEarOuter"))
 
+def unsided(name: str) -> str:
+    """A joint's name without its side: 'lArm' -> 'Arm', 'rEarInner' -> 'EarInner', 'neck01' -> 'neck01'."""
+    return name[1:] if name[0] in "lr" and name[1].isupper() else name
+
+
 #: rotation axes each joint may use (body-frame axes at the neutral pose, see module doc).
 ROTATION_AXES: dict[str, str] = {}
 for _n in JOINT_NAMES:
-    _b = _n[1:] if _n[0] in "lr" and _n[1].isupper() else _n
+    _b = unsided(_n)
     ROTATION_AXES[_n] = {
         "Forearm": "x", "Wrist": "xz", "Hand": "x", "LowerLeg": "x", "Ankle": "xy", "Foot": "x",
         "Finger": "", "Toe": "", "nose": "", "tailEnd": "", "EarOuter": "",
@@ -168,7 +173,7 @@ def rotation_limits() -> np.ndarray:
     the joint has no such degree of freedom (see ROTATION_AXES)."""
     out = np.zeros((NUM_JOINTS, 3, 2))
     for j, n in enumerate(JOINT_NAMES):
-        key = n[1:] if n[0] in "lr" and n[1].isupper() else n
+        key = unsided(n)
         for a, lim in enumerate(_LIMITS_DEG[key]):
             if "xyz"[a] not in ROTATION_AXES[n]:
                 continue

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, MIRROR, rotation_limits
+from ..body.skeleton import JOINT_NAMES, LEG_CHAINS, MIRROR, rotation_limits, unsided
 from ..body.motion import Motion
 from ..body.rotations import matrix_to_quat, matrix_to_rotvec, quat_to_matrix, rotvec_to_matrix
 
@@ -36,7 +36,7 @@ _JITTER_SHARE = {"Arm": (1.0, 0.3, 0.3), "Forearm": (1.0, 0, 0), "Wrist": (1.0, 
 
 
 def jitter_legs(motion: Motion, neutral_quats: np.ndarray, amplitude: float, rng: np.random.Generator) -> Motion:
-    """A motion (frame_time s) whose four legs each move by their own smooth random change (peak amplitude
+    """The motion with its four legs each move by their own smooth random change (peak amplitude
     radians of flexion at each of the leg's hip / shoulder, elbow / stifle, carpus / hock, a third of it
     sideways at the hip and shoulder), kept within the joints' anatomical ranges (`rotation_limits`;
     a joint already beyond them is not pushed farther), the root raised where a leg reaches below the
@@ -56,7 +56,7 @@ def jitter_legs(motion: Motion, neutral_quats: np.ndarray, amplitude: float, rng
     for chain in (c for pair in LEG_CHAINS for c in pair):
         size = amplitude * rng.uniform(0.3, 1.0)
         for j in chain:
-            share = _JITTER_SHARE.get(_base_name(j))
+            share = _JITTER_SHARE.get(unsided(JOINT_NAMES[j]))
             if share is None:
                 continue
             moved_joints.append(j)
@@ -76,12 +76,6 @@ def jitter_legs(motion: Motion, neutral_quats: np.ndarray, amplitude: float, rng
     lift = np.maximum(before - moved.joints()[:, paws, 1].min(1), 0.0)
     return Motion(motion.offsets, quats, motion.root_pos + lift[:, None] * [0.0, 1.0, 0.0], motion.translations,
                   motion.frame_time)
-
-
-def _base_name(joint: int) -> str:
-    """'lArm' -> 'Arm' (a side's joint by its name without the side), 'neck01' -> 'neck01'."""
-    name = JOINT_NAMES[joint]
-    return name[1:] if name[0] in "lr" and name[1].isupper() else name
 
 
 def pose_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
