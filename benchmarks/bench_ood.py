@@ -375,6 +375,23 @@ def cached(out: Path, model: str, unit: str, settings: dict, modes) -> list | No
     return [r for r in doc["rows"] if r["refine"] in modes]
 
 
+def add_cache_args(ap: argparse.ArgumentParser) -> None:
+    """The options of a script that reads this benchmark's cache (bench_ood_offsets.py, bench_ood_legs.py)."""
+    ap.add_argument("--out", required=True, help="bench_ood.py's --out folder (its seqs/ cache is read)")
+    ap.add_argument("--views", default="side", help="comma-separated views (side, front, behind, above)")
+    ap.add_argument("--families", nargs="+", default=["walking", "running"])
+
+
+def cached_sequences(out: Path, views: str, families):
+    """Every cached sequence of --out (all models) seen from one of the comma-separated views in one of the
+    families -> yields (unit name, its rows, its arrays: gt and pred_<refine>, (F, 43, 3) camera m)."""
+    wanted = set(views.split(","))
+    for meta in sorted(Path(out, "seqs").glob("*/*.json")):
+        rows = json.loads(meta.read_text())["rows"]
+        if rows[0]["view"] in wanted and rows[0]["family"] in families:
+            yield meta.stem, rows, np.load(meta.with_suffix(".npz"))
+
+
 def run_unit(seq: Sequence, view: str, sensor, models: dict, prior, modes, args, settings, sheet: bool) -> None:
     """Render one sequence once, predict with every model and mode, write each model's cache files."""
     unit = unit_name(seq.item, seq.family, view, sensor.name)

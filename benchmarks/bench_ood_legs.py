@@ -15,12 +15,15 @@ put together, for the hind and the front pair, and the mean paw-swing correlatio
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from rgbddog.eval.metrics import body_forward, paw_swing, paw_swing_correlation
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_ood import add_cache_args, cached_sequences  # noqa: E402
+
+from rgbddog.eval.metrics import body_forward, paw_swing, paw_swing_correlation  # noqa: E402
 
 #: (name, left and right columns of paw_swing / SWING_LEGS)
 PAIRS = (("hind", 2, 3), ("front", 0, 1))
@@ -42,27 +45,20 @@ def pair_counts(pred: np.ndarray, gt: np.ndarray, apart: float, together: float)
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True, help="bench_ood.py's --out folder (its seqs/ cache is read)")
-    ap.add_argument("--views", default="side", help="comma-separated views (side, front, behind, above)")
-    ap.add_argument("--families", nargs="+", default=["walking", "running"])
+    add_cache_args(ap)
     ap.add_argument("--apart", type=float, default=0.15, help="true swings this far apart (m)")
     ap.add_argument("--together", type=float, default=0.05, help="predicted swings this close (m)")
     args = ap.parse_args()
-    views = set(args.views.split(","))
     totals: dict = {}
     print("| model | refine | sequence | frames | hind apart / put together | hind paw r | front apart / put together | front paw r |")
     print("|---|---|---|---|---|---|---|---|")
-    for meta in sorted(Path(args.out, "seqs").glob("*/*.json")):
-        rows = json.loads(meta.read_text())["rows"]
-        if rows[0]["view"] not in views or rows[0]["family"] not in args.families:
-            continue
-        arrays = np.load(meta.with_suffix(".npz"))
+    for unit, rows, arrays in cached_sequences(args.out, args.views, args.families):
         gt = arrays["gt"]
         for row in rows:
             pred = arrays[f"pred_{row['refine']}"]
             ok = np.isfinite(pred).all((1, 2))           # (the truth is NaN where the rig has no such joint)
             c = pair_counts(pred[ok], gt[ok], args.apart, args.together)
-            print(f"| {row['model']} | {row['refine']} | {meta.stem} | {int(ok.sum())} | {c['hind'][0]} / {c['hind'][1]} "
+            print(f"| {row['model']} | {row['refine']} | {unit} | {int(ok.sum())} | {c['hind'][0]} / {c['hind'][1]} "
                   f"| {c['hind'][2]:.2f} | {c['front'][0]} / {c['front'][1]} | {c['front'][2]:.2f} |")
             t = totals.setdefault((row["model"], row["refine"]), np.zeros(4, int))
             t += [c["hind"][0], c["hind"][1], c["front"][0], c["front"][1]]

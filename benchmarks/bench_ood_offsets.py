@@ -19,14 +19,13 @@ joints only, as bench_ood scores them (the rows' `shared` joints: those with a t
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_ood import static_pose  # noqa: E402
+from bench_ood import add_cache_args, cached_sequences, static_pose  # noqa: E402
 
 from rgbddog.eval.metrics import procrustes_align  # noqa: E402
 
@@ -41,20 +40,12 @@ def offset_split(pred: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True, help="bench_ood.py's --out folder (its seqs/ cache is read)")
-    ap.add_argument("--views", default="side", help="comma-separated views (side, front, behind, above)")
-    ap.add_argument("--families", nargs="+", default=["walking", "running"])
+    add_cache_args(ap)
     args = ap.parse_args()
-    views = set(args.views.split(","))
     summary: dict = {}
     print("| model | refine | sequence | PA-MPJPE mm | less offset mm | static mm | static less offset mm | moving ratio |")
     print("|---|---|---|---|---|---|---|---|")
-    for meta in sorted(Path(args.out, "seqs").glob("*/*.json")):
-        rows = json.loads(meta.read_text())["rows"]
-        first = rows[0]
-        if first["view"] not in views or first["family"] not in args.families:
-            continue
-        arrays = np.load(meta.with_suffix(".npz"))
+    for unit, rows, arrays in cached_sequences(args.out, args.views, args.families):
         gt = arrays["gt"]
         shared = np.isfinite(gt).all((0, 2))
         for row in rows:
@@ -63,7 +54,7 @@ def main():
             p, g = pred[ok][:, shared], gt[ok][:, shared]
             full, less = offset_split(p, g)
             s_full, s_less = offset_split(static_pose(p), g)
-            print(f"| {row['model']} | {row['refine']} | {meta.stem} | {full:.1f} | {less:.1f} | {s_full:.1f} | "
+            print(f"| {row['model']} | {row['refine']} | {unit} | {full:.1f} | {less:.1f} | {s_full:.1f} | "
                   f"{s_less:.1f} | {less / s_less:.2f} |")
             summary.setdefault((row["model"], row["refine"]), []).append((full, less, s_full, s_less))
     print("\n| model | refine | sequences | PA-MPJPE mm | less offset mm | PA / static | moving ratio |")

@@ -168,12 +168,12 @@ class DatasetConfig:
         if c and not (len(c) == 2 and -80 <= c[0] <= c[1] <= 80):
             raise InputError(f"dataset config: tail_brush_carriage must be [min, max] degrees within -80..80, e.g. "
                              f"[-70, 80]; got {list(c)}")
-        if isinstance(self.leg_jitter, bool) or not isinstance(self.leg_jitter, (int, float)) \
-                or not 0 <= self.leg_jitter <= 1.5:
-            raise InputError(f"dataset config: leg_jitter must be radians within 0..1.5, e.g. 0.8; got {self.leg_jitter!r}")
         if c and not self.tail_brush:
             raise InputError("dataset config: tail_brush_carriage without tail_brush does nothing: give tail_brush "
                              "too (e.g. [0.06, 0.16]) or leave tail_brush_carriage out")
+        if isinstance(self.leg_jitter, bool) or not isinstance(self.leg_jitter, (int, float)) \
+                or not 0 <= self.leg_jitter <= 1.5:
+            raise InputError(f"dataset config: leg_jitter must be radians within 0..1.5, e.g. 0.8; got {self.leg_jitter!r}")
         return self
 
     def units(self) -> list[tuple[str, str, bool]]:
@@ -258,7 +258,8 @@ def _external_dog(cfg: "DatasetConfig", dog_name: str, index: int):
 #: fields added after datasets were made: at these values they are left out of the hash, so older
 #: configs and shards keep theirs
 _HASH_DEFAULTS = {"external_meshes": [], "external_clips": False, "external_withers": [], "keep_unmasked": False,
-                  "coat_m": [], "tail_brush": [], "tail_brush_carriage": [], "sensors": [], "noises": [], "anatomy": 1, "leg_jitter": 0}
+                  "coat_m": [], "tail_brush": [], "tail_brush_carriage": [], "sensors": [], "noises": [], "anatomy": 1,
+                  "leg_jitter": 0}
 _NOT_HASHED = ("note",)
 
 
