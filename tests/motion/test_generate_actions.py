@@ -10,7 +10,7 @@ def test_actions_are_the_table_in_order():
                          "shake", "tail_wag",
                          # issue 15's poses, appended so the ones before keep their positions
                          "lie_side", "curl_up", "roll_over", "play_bow", "stretch_forward", "stretch_back", "rear_up",
-                         "sit_stand", "scratch", "turn_sharp")
+                         "sit_stand", "scratch", "turn_sharp", "gallop")
     assert G.ACTIONS == tuple(G._TABLE)
 
 

@@ -1,5 +1,5 @@
 """The generated actions for poses real dogs take (issue 15): lying on a side, curled up, rolling over, bowing,
-stretching, rearing up, sitting down and up, scratching, a sharp U-turn.
+stretching, rearing up, sitting down and up, scratching, a sharp U-turn, galloping.
 
 Each runs on a small, a large and a long dog; each must keep the dog's bones, stay above the floor, keep its
 joints within their ranges as the IK does, and show its pose family's defining property at its key moment.
@@ -14,7 +14,7 @@ from rgbddog.motion import generate as G
 from rgbddog.motion.ik import dof_mask
 
 NEW = ("lie_side", "curl_up", "roll_over", "play_bow", "stretch_forward", "stretch_back", "rear_up", "sit_stand",
-       "scratch", "turn_sharp")
+       "scratch", "turn_sharp", "gallop")
 DOGS = ("chihuahua", "great_dane", "dachshund")
 SECONDS, FPS = 3.0, 6.0
 
@@ -154,6 +154,24 @@ def test_the_seed_varies_the_pose(dogs):
     c = [G.generate(dog, G.ActionSpec("lie_side", seconds=1.0, fps=4, seed=s))[0].joints() for s in (1, 2, 3)]
     assert np.array_equal(a, b)                                                        # a seed is a motion
     assert max(np.abs(x - a).max() for x in c) > 0.01                                 # other seeds, other motions
+
+
+@pytest.mark.parametrize("dog_name", DOGS)
+def test_gallop_gathers_extends_and_flies(dogs, dog_name):
+    # at 60 fps: a chihuahua gallops about 4 strides a second, which 6 fps would alias
+    dog = dogs[dog_name]
+    X, feet = dog.neutral_joints, [J[f] for f in G.FEET]
+    leg = float(X[[J["lLeg"], J["rLeg"]], 1].mean())
+    stance = X[J["lFinger"], 2] - X[J["lToe"], 2]                  # fore to hind paws along the body, standing
+    m, _ = G.generate(dog, G.ActionSpec("gallop", seconds=1.0, seed=1))
+    j = m.joints()
+    along = np.einsum("fi,fki->fk", _axes(m)[:, :, 2], j[:, feet])
+    spread = along.max(1) - along.min(1)
+    assert spread.min() < 0.6 * stance                              # gathered: the hind paws up by the fore
+    assert spread.max() > stance + leg                              # extended: fore and hind reaching apart
+    assert ((j[:, feet, 1] - X[feet, 1]).min(1) > 0.03 * leg).any()     # every paw off the ground at once
+    trot = G.generate(dog, G.ActionSpec("trot", seconds=1.0, seed=1))[0].joints()
+    assert j[-1, 0, 2] - j[0, 0, 2] > 1.5 * (trot[-1, 0, 2] - trot[0, 0, 2])
 
 
 def test_sharp_turn_steps_without_skating(dogs):

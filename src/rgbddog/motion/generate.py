@@ -77,6 +77,10 @@ class ActionSpec:
 _GAITS = {
     "walk": dict(phase=(0.25, 0.75, 0.0, 0.5), duty=0.65, froude=0.2, stride=1.6, lift=0.10, bob=0.01),
     "trot": dict(phase=(0.0, 0.5, 0.5, 0.0), duty=0.45, froude=0.7, stride=2.3, lift=0.14, bob=0.02),
+    # rotary gallop (Hildebrand 1977, the dog's fast gait): hind pair then fore pair, each 0.1 apart, the lead
+    # changing side (LH, RH, RF, LF); Froude 2.5 and stride 3 legs from Alexander & Jayes' (1983) relative
+    # stride 2.3 Fr^0.3; one bound a stride (`_gallop`), so bob is its own there
+    "gallop": dict(phase=(0.55, 0.45, 0.0, 0.1), duty=0.3, froude=2.5, stride=3.0, lift=0.2, bob=0.0),
 }
 
 
@@ -608,6 +612,29 @@ def _turn_sharp(plan: _Plan):
     return body, ()
 
 
+def _gallop(plan: _Plan):
+    """Rotary gallop (`_GAITS["gallop"]`): the back flexes and extends once a stride, the hips drawn up towards
+    the withers and the loin arched while the hind legs swing under the body (gathered, just before they land),
+    stretched out after they push off (extended); the trunk pitches nose up as the hind legs push and one bound
+    a stride lifts it. Amplitudes are seeded per clip: 4-8 % of a leg for the spine, 5-10 degrees of pitch."""
+    path = _body_path(plan)
+    t, leg, rng = plan.t, plan.leg, plan.rng
+    g = _GAITS["gallop"]
+    freq = plan.speed / (g["stride"] * leg)
+    s = freq * t + rng.uniform(0.0, 0.05)                         # strides done; 0 = the left hind lands
+    flex = np.cos(2 * np.pi * (s - 0.9))                          # +1 gathered (s 0.9), -1 extended (s 0.4)
+    path.pitch = np.radians(rng.uniform(5.0, 10.0)) * np.cos(2 * np.pi * (s - 0.7))    # nose up at s 0.2
+    path.bob = rng.uniform(0.03, 0.06) * leg * np.cos(2 * np.pi * (s - 0.35))         # highest in the extended bound
+    body = _targets(plan, path)
+    fwd = np.stack([np.sin(body.psi), np.zeros(plan.F), np.cos(body.psi)], -1)
+    draw = rng.uniform(0.04, 0.08) * leg * flex                  # hips forward when gathered, back when extended
+    for name in ("root", "tailBase", "lLeg", "rLeg"):
+        body.tgt[:, J[name]] += draw[:, None] * fwd
+    body.tgt[:, J["spine01"]] += 0.5 * draw[:, None] * fwd
+    body.tgt[:, J["spine01"], 1] += 1.5 * np.abs(draw) * (flex > 0)   # the loin arches up, gathered
+    return body, ()
+
+
 def _shake(plan: _Plan):
     """Shake off water: a wave of roll from the head to the tail, 5 Hz, in the middle of the clip."""
     body = _targets(plan, _body_path(plan))
@@ -1084,6 +1111,7 @@ _TABLE: dict[str, _Action] = {
     "sit_stand": _Action(_sit_stand),
     "scratch": _Action(_scratch),
     "turn_sharp": _Action(_turn_sharp, gait="trot", moves=True),
+    "gallop": _Action(_gallop, gait="gallop", moves=True),
 }
 ACTIONS = tuple(_TABLE)
 
