@@ -50,7 +50,7 @@ def main():
     ap.add_argument("--max-poses", type=int, default=600)
     ap.add_argument("--iters", type=int, default=300)
     ap.add_argument("--seconds", type=float, default=4.0, help="length of each generated action")
-    ap.add_argument("--dims", type=int, nargs=3, default=(2, 3, 3), help="latent sizes: leaf, legs node, root")
+    ap.add_argument("--dims", type=int, nargs=3, default=(3, 3, 3), help="latent sizes: leaf, legs node, root")
     args = ap.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -77,10 +77,12 @@ def main():
                         progress=lambda k, n, loss: k % 50 == 0 and print(f"  iter {k}/{n} loss {loss:.1f}", flush=True))
     fit_s = time.time() - t1
     save_prior(prior, args.out)
-    err_mm = read_back_error_mm(prior, dog_of("beagle").offsets)
+    beagle = dog_of("beagle").offsets
+    read_back = {"through_the_root": round(read_back_error_mm(prior, beagle), 1),
+                 "from_the_leaves": round(read_back_error_mm(prior, beagle, from_leaves=True), 1), "skeleton": "beagle"}
     meta = {"clips": TRAIN_CLIPS, "dogs": DOGS, "actions": ACTIONS, "frames": frames, "distinct_poses": len(quats),
             "poses_fitted": len(prior.rows), "iters": args.iters, "latent_dims": list(args.dims), "fit_seconds": round(fit_s, 1),
-            "training_poses_read_back_mm": round(err_mm, 1), "read_back_skeleton": "beagle"}
+            "training_poses_read_back_mm": read_back}
     Path(args.out).with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
     print(f"wrote {args.out}: {json.dumps(meta)}")
 
