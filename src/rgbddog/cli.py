@@ -229,9 +229,8 @@ def motion_import(capture, dog_spec, out):
 @click.option("--turn", type=float, default=0.0, show_default=True, help="Turning rate, degrees per second.")
 @click.option("--out", **_OUT_FILE, help="BVH to write (frame 0: neutral pose).")
 def motion_generate(action, dog_spec, seconds, seed, speed, turn, out):
-    """Generate an action: walk, trot, jump, poles, table, sit, lie_down, look_around, turn, shake, tail_wag,
-    lie_side, curl_up, roll_over, play_bow, stretch_forward, stretch_back, rear_up, sit_stand, scratch, turn_sharp,
-    gallop."""
+    """Generate an action, one of motion.generate.ACTIONS (listed in docs/motion.md; an unknown name prints
+    them)."""
     from .body.params import dog_from_spec
     from .io.bvh import write_bvh
     from .motion.bind import with_neutral_first
