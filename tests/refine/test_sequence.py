@@ -24,3 +24,11 @@ def test_a_fit_that_exchanges_the_front_legs_gives_them_back_to_the_network():
     nan = net.copy()
     nan[2] = np.nan                                                   # no network joints: the fit
     assert np.allclose(blend_with_network(fit, nan, dog)[2], fit[2])
+
+
+def test_the_size_match_table_is_the_presets_bones(dogs):
+    from rgbddog.body.params import PRESET_NAMES
+    from rgbddog.refine.sequence import PRESET_BONE_TOTALS
+    assert list(PRESET_BONE_TOTALS) == list(PRESET_NAMES)
+    for name, dog in dogs.items():                 # the breeds the session builds anyway: a changed generator shows
+        assert abs(PRESET_BONE_TOTALS[name] - dog.bone_lengths.sum()) < 1e-4, name

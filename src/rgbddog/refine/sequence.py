@@ -60,17 +60,26 @@ def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path,
                        f"preset '{dog.name}', matched to the predicted size, not estimated")
 
 
+#: each breed preset's 42 bone lengths summed (m; `make_dog(preset(name))`, anatomy 1), so that the size
+#: match builds one dog, not twenty (~1 s each); tests/refine/test_sequence.py checks it against make_dog
+PRESET_BONE_TOTALS = {
+    "chihuahua": 1.4631, "jack_russell": 1.9036, "dachshund": 1.7486, "corgi": 1.8818, "pug": 1.8103,
+    "beagle": 2.5264, "basset_hound": 2.8082, "bulldog": 2.2538, "whippet": 3.3790, "greyhound": 5.0086,
+    "border_collie": 3.4997, "labrador": 3.7819, "german_shepherd": 4.3283, "husky": 3.5460, "boxer": 3.5561,
+    "dalmatian": 3.8545, "poodle": 3.5531, "rottweiler": 3.8589, "great_dane": 5.1898, "saint_bernard": 4.8690,
+}
+
+
 def size_matched_preset(joints_cam: np.ndarray) -> Dog:
     """The breed preset whose 42 bones sum closest to the median sum of the predicted joints' (F, 43, 3)
     (the beagle, mid-sized, without any frame)."""
     from ..body.dog import make_dog
-    from ..body.params import PRESET_NAMES, preset
+    from ..body.params import preset
     from ..body.skeleton import bone_lengths
     if len(joints_cam) == 0:
         return make_dog(preset("beagle"))
     total = float(np.nanmedian(bone_lengths(joints_cam).sum(-1)))
-    dogs = [make_dog(preset(n)) for n in PRESET_NAMES]
-    return min(dogs, key=lambda d: abs(float(d.bone_lengths.sum()) - total))
+    return make_dog(preset(min(PRESET_BONE_TOTALS, key=lambda n: abs(PRESET_BONE_TOTALS[n] - total))))
 
 
 #: the fit runs in windows of WINDOW frames (the temporal term couples a window), each sharing OVERLAP
