@@ -4,7 +4,7 @@ trained on, scored against their true joints.
     .venv/bin/python benchmarks/bench_ood.py --meshes /work/shared/meshes/quaternius \\
         [--models A.safetensors B.safetensors] [--frames 24] [--refine none,fast,prior+mesh] \\
         [--views side,front,behind,above] [--sensors kinect_v2_tof,azure_nfov_tof] [--items ...] \\
-        [--masks true|auto] [--supersample 2] [--out out/bench_ood] [--seed 0]
+        [--masks true|auto] [--supersample 2] [--out out/bench_ood] [--seed 0] [--keep-renders]
 
 What is measured. Items:
 - the 7 Quaternius rigged meshes (docs/external_meshes.md) with their own clips, one per pose family:
@@ -71,7 +71,9 @@ Acceptance lines (issue 15), per model and refinement:
 
 Output: the tables (markdown) on stdout and in --out/results.md, every row in --out/results.json,
 per-sequence results cached in --out/seqs/<model>/ (json + npz of true and predicted joints, each written
-atomically when the sequence is done; a rerun skips done ones: kill and restart at will), and one contact
+atomically when the sequence is done; a rerun skips done ones: kill and restart at will; with
+--keep-renders also each sequence's render, in --out/renders/, so that a later call with another model
+only predicts), and one contact
 sheet per item in --out/sheets/<item>.png (rows = families, columns = views, the first sensor, the
 middle frame: noisy depth, true shared joints thin white, the last refinement mode's joints in colour).
 """
@@ -392,13 +394,28 @@ def cached_sequences(out: Path, views: str, families):
             yield meta.stem, rows, np.load(meta.with_suffix(".npz"))
 
 
+def rendered(seq: Sequence, R, t, target, sensor, args, settings, unit: str, seed: int):
+    """`render`'s (depth, masks, gt), read from --out/renders/<unit>.npz when --keep-renders kept one with
+    the same settings (the render is the slow part on a CPU: a later call with another model skips it)."""
+    path = args.out / "renders" / f"{unit}.npz"
+    key = json.dumps({k: v for k, v in settings.items() if k != "masks"}, sort_keys=True)
+    if args.keep_renders and path.exists():
+        with np.load(path) as z:
+            if str(z["settings"]) == key:
+                return z["depth"], z["masks"], z["gt"]
+    depth, masks, gt = render(seq, R, t, target, sensor, args.supersample, seed)
+    if args.keep_renders:
+        atomic_write(path, lambda f: np.savez(f, depth=depth, masks=masks, gt=gt, settings=np.array(key)))
+    return depth, masks, gt
+
+
 def run_unit(seq: Sequence, view: str, sensor, models: dict, prior, modes, args, settings, sheet: bool) -> None:
     """Render one sequence once, predict with every model and mode, write each model's cache files."""
     unit = unit_name(seq.item, seq.family, view, sensor.name)
     R, t, target, distance = camera_pose(seq, view)
     seed = zlib.crc32(f"{args.seed}/{unit}".encode())
     t0 = time.perf_counter()
-    depth, masks, gt = render(seq, R, t, target, sensor, args.supersample, seed)
+    depth, masks, gt = rendered(seq, R, t, target, sensor, args, settings, unit, seed)
     t_render = time.perf_counter() - t0
     for name, net in models.items():
         if cached(args.out, name, unit, settings, modes) is not None:
@@ -619,6 +636,8 @@ def parse_args(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--without-tail", action="store_true",
                     help="diagnostic: the external meshes rendered without their tails (use another --out)")
+    ap.add_argument("--keep-renders", action="store_true",
+                    help="keep each sequence's render in --out/renders/ (~20 MB each) and reuse it in later calls")
     ap.add_argument("--in-dist-network", type=float, default=0.552)
     ap.add_argument("--in-dist-refined", type=float, default=0.511)
     args = ap.parse_args(argv)
