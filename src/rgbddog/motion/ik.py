@@ -144,9 +144,7 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
     sh = list(SHOULDERS)
     moved_by_shoulder = [(_DESC[j] | (np.arange(J) == j)).astype(float) for j in sh]
 
-    # constant rows of the Jacobian: priors on the rotations, chain smoothness, shoulder size
-    eye_rot = np.zeros((n_rot, n_par))
-    eye_rot[np.arange(n_rot), np.arange(n_rot)] = 1.0
+    # constant rows of the Jacobian: chain smoothness C, shoulder size S (the rotations' prior is the identity)
     col = -np.ones(J * 3, dtype=np.int64)
     col[active] = np.arange(n_rot)
     C = np.zeros((len(_CHAIN_PAIRS) * 3, n_par))
@@ -172,29 +170,42 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
             parts.append(np.sqrt(w.floor) * 100.0 * np.maximum(-Pos[..., 1], 0))
         return np.concatenate(parts, 1), G, Pos
 
-    def jacobian(G, Pos, omega):
-        # d p_k / d(turn of joint i about its own axis a) = (G_i e_a) x (p_k - p_i), for k below i
-        rel = Pos[:, None, :, :] - Pos[:, :, None, :]                       # (F, i, k, 3)
-        axes = np.swapaxes(G, -1, -2)                                       # (F, i, a, 3)
-        d = np.cross(axes[:, :, :, None, :], rel[:, :, None, :, :]) * _DESC[None, :, None, :, None]
-        d_rot = d.reshape(F, J * 3, J * 3)[:, active]
+    # The rows of the priors on the rotations, the chain smoothness and the shoulder size do not change:
+    # their share of J^T J is formed once. What changes (joint positions, limits, floor) is a third of the rows.
+    H_const = w.chain * C.T @ C + S.T @ S
+    H_const[np.arange(n_rot), np.arange(n_rot)] += w.neutral
+    i_active = active // 3                                                   # the joint of each free component
+    desc_active = _DESC[i_active][None, :, :, None]                         # (1, n_rot, J, 1)
+    n_lim = 3 * J + n_rot                                                   # where the rows after the priors start
+    n_chain = n_lim + n_rot
+    n_sh = n_chain + len(C)
+
+    def normal_equations(G, Pos, omega, r):
+        """-> (J^T J, J^T r) of the residual's Jacobian (F, P, P), (F, P), from its varying rows and the
+        constant ones. d p_k / d(turn of joint i about its own axis a) = (G_i e_a) x (p_k - p_i), k below i."""
+        axes = np.swapaxes(G, -1, -2).reshape(F, J * 3, 3)[:, active]       # (F, n_rot, 3)
+        rel = Pos[:, None, :, :] - Pos[:, i_active, None, :]                # (F, n_rot, J, 3)
+        d_rot = (np.cross(axes[:, :, None, :], rel) * desc_active).reshape(F, n_rot, -1)
         d_root_turn = np.cross(np.eye(3)[None, :, None, :], (Pos - Pos[:, :1])[:, None])
         d_root_pos = np.broadcast_to(np.eye(3)[None, :, None, :], (F, 3, J, 3))
         d_sh = np.stack([np.swapaxes(G[:, PARENTS[j]], -1, -2)[:, :, None, :] * m[None, None, :, None]
                          for j, m in zip(sh, moved_by_shoulder)], 1)        # (F, 2, 3, J, 3)
         Jpos = np.concatenate([d_rot, d_root_turn.reshape(F, 3, -1), d_root_pos.reshape(F, 3, -1),
                                d_sh.reshape(F, 6, -1)], 1).transpose(0, 2, 1)   # (F, 3J, P)
-        om = omega.reshape(F, -1)[:, active]
-        sign = np.where(om < lo[active], -1.0, 0.0) + np.where(om > hi[active], 1.0, 0.0)
-        rows = [np.repeat(sw, 3, axis=1)[..., None] * Jpos,
-                np.broadcast_to(np.sqrt(w.neutral) * eye_rot, (F, n_rot, n_par)),
-                np.sqrt(w.limits) * sign[..., None] * eye_rot[None],
-                np.broadcast_to(np.sqrt(w.chain) * C, (F,) + C.shape),
-                np.broadcast_to(S, (F, 6, n_par))]
+        rows, res = [np.repeat(sw, 3, axis=1)[..., None] * Jpos], [r[:, :3 * J]]
         if floor:
             below = (Pos[..., 1] < 0).astype(float)
             rows.append(-np.sqrt(w.floor) * 100.0 * below[..., None] * Jpos[:, 1::3])
-        return np.concatenate(rows, 1)
+            res.append(r[:, n_sh + 6:])
+        Jv = np.concatenate(rows, 1)
+        H = np.swapaxes(Jv, 1, 2) @ Jv + H_const
+        g = np.einsum("frp,fr->fp", Jv, np.concatenate(res, 1))
+        om = omega.reshape(F, -1)[:, active]
+        sign = np.where(om < lo[active], -1.0, 0.0) + np.where(om > hi[active], 1.0, 0.0)
+        H[:, np.arange(n_rot), np.arange(n_rot)] += w.limits * sign * sign
+        g[:, :n_rot] += (np.sqrt(w.neutral) * r[:, 3 * J:n_lim] + np.sqrt(w.limits) * sign * r[:, n_lim:n_chain])
+        g += r[:, n_chain:n_sh] @ (np.sqrt(w.chain) * C) + r[:, n_sh:n_sh + 6] @ S
+        return H, g
 
     def apply(step, state):
         omega, R_root, root_pos, trans = state
@@ -216,9 +227,7 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
     mu = np.full(F, 1e-3)
     eye = np.eye(n_par)
     for _ in range(iterations):
-        Jm = jacobian(G, Pos, state[0])
-        H = np.swapaxes(Jm, 1, 2) @ Jm
-        g = np.einsum("frp,fr->fp", Jm, r)
+        H, g = normal_equations(G, Pos, state[0], r)
         step = -np.linalg.solve(H + mu[:, None, None] * (H * eye + 1e-3 * eye), g[..., None])[..., 0]
         cand = apply(step, state)
         r_new, G_new, Pos_new = residual(cand)
