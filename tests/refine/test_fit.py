@@ -22,6 +22,26 @@ def test_rotations():
     assert np.allclose(best_rotation(H), R, atol=1e-9)
 
 
+def test_the_fits_adam_is_torchs():
+    """PriorFitter._adam writes torch.optim.Adam's update out (to spare a cold predict torch._dynamo's
+    import): the same steps on the same problem, with a tensor the loss does not use (no gradient)."""
+    target = torch.linspace(-1.0, 2.0, 12).reshape(3, 4)
+    start = [torch.zeros(3, 4), torch.ones(5), torch.full((2,), 0.5)]
+    loss = lambda a, b: ((a - target) ** 2).sum(-1).abs() + (b ** 3).sum()
+    ours = [x.clone().requires_grad_() for x in start]
+    fitter = type("Fitter", (), {"cfg": FitConfig(lr=0.05)})()
+    PriorFitter._adam(fitter, ours, lambda: loss(ours[0], ours[1]), 40)
+    theirs = [x.clone().requires_grad_() for x in start]
+    opt = torch.optim.Adam(theirs, lr=0.05)
+    for _ in range(40):
+        opt.zero_grad()
+        loss(theirs[0], theirs[1]).sum().backward()
+        opt.step()
+    for a, b in zip(ours, theirs):
+        assert torch.allclose(a, b, rtol=0, atol=1e-6), (a, b)
+    assert not torch.equal(ours[0], start[0]) and torch.equal(ours[2], start[2])
+
+
 @pytest.fixture(scope="module")
 def setup(dogs):
     """The shipped prior and a new walk of a German shepherd (not a prior dog) from a camera, with 5 cm noise.

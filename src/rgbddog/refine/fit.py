@@ -165,12 +165,24 @@ class PriorFitter:
         return loss
 
     def _adam(self, params, closure, iters):
-        opt = torch.optim.Adam(params, lr=self.cfg.lr)
-        for _ in range(iters):
-            opt.zero_grad()
-            loss = closure()
-            loss.sum().backward()
-            opt.step()
+        """`iters` steps of Adam on params (tensors with requires_grad) minimising closure().sum(). The
+        update of torch.optim.Adam with its defaults, written out (tests/refine/test_fit.py compares the
+        two): the first torch.optim optimizer of a process imports torch._dynamo, ~3.7 s of a cold
+        predict's ~15 s on a 2-core CPU."""
+        beta1, beta2, eps, lr = 0.9, 0.999, 1e-8, self.cfg.lr
+        moments = [(torch.zeros_like(p), torch.zeros_like(p)) for p in params]
+        for t in range(1, iters + 1):
+            for p in params:
+                p.grad = None
+            closure().sum().backward()
+            with torch.no_grad():
+                for p, (m, v) in zip(params, moments):
+                    if p.grad is None:
+                        continue
+                    m.lerp_(p.grad, 1 - beta1)
+                    v.mul_(beta2).addcmul_(p.grad, p.grad, value=1 - beta2)
+                    denom = (v.sqrt() / (1 - beta2 ** t) ** 0.5).add_(eps)
+                    p.addcdiv_(m, denom, value=-lr / (1 - beta1 ** t))
 
     def candidate_errors(self, target: np.ndarray, w: np.ndarray):
         """Stage 1's search: every k-means candidate posed by its best rotation about the predicted root
