@@ -23,14 +23,14 @@ def clips():
     out, dogs = {}, {}
     for name, action in CASES:
         dog = dogs.setdefault(name, make_dog(preset(name)))
-        spec = ActionSpec(action, seconds=4.0).validate()
+        spec = ActionSpec(action, seconds=4.0, fps=30.0).validate()    # a sensor's rate (and half the IK)
         motion, _ = generate(dog, spec)
         plan = _Plan(dog, spec, _TABLE[action])
         _, planted = plan.feet(plan.speed, plan.turn, plan.gait)
         stride = _GAITS[action]["stride"] * plan.leg
-        X = motion.joints()[::2]                                   # 60 -> 30 fps
+        X = motion.joints()
         R, t = orbit_pose(X[0, 0] * [1, 0, 1], 0.0, 60, 25, 3.0)   # camera ahead-left, 25 degrees up
-        out[name, action] = (X @ R.T + t, planted[::2], stride, plan.speed, plan.speed / stride)
+        out[name, action] = (X @ R.T + t, planted, stride, plan.speed, plan.speed / stride)
     return out
 
 
