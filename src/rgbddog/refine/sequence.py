@@ -61,7 +61,8 @@ def choose_dog(shape: str, joints_cam: np.ndarray, shape_model_path,
 
 
 #: each breed preset's 42 bone lengths summed (m; `make_dog(preset(name))`, anatomy 1), so that the size
-#: match builds one dog, not twenty (~1 s each); tests/refine/test_sequence.py checks it against make_dog
+#: match builds one dog, not twenty (~1 s each); tests/refine/test_sequence.py checks it against make_dog.
+#: After a change to the generator: {n: round(make_dog(preset(n)).bone_lengths.sum(), 4) for n in PRESET_NAMES}
 PRESET_BONE_TOTALS = {
     "chihuahua": 1.4631, "jack_russell": 1.9036, "dachshund": 1.7486, "corgi": 1.8818, "pug": 1.8103,
     "beagle": 2.5264, "basset_hound": 2.8082, "bulldog": 2.2538, "whippet": 3.3790, "greyhound": 5.0086,
