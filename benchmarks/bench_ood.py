@@ -637,7 +637,8 @@ def parse_args(argv=None):
     ap.add_argument("--without-tail", action="store_true",
                     help="diagnostic: the external meshes rendered without their tails (use another --out)")
     ap.add_argument("--keep-renders", action="store_true",
-                    help="keep each sequence's render in --out/renders/ (~20 MB each) and reuse it in later calls")
+                    help="keep each sequence's render in --out/renders/ (~20 MB each) and reuse it in later calls "
+                         "with the same settings (delete the folder after changing the renderer or the scene)")
     ap.add_argument("--in-dist-network", type=float, default=0.552)
     ap.add_argument("--in-dist-refined", type=float, default=0.511)
     args = ap.parse_args(argv)
