@@ -7,7 +7,7 @@ from rgbddog.body.kinematics import forward_kinematics
 from rgbddog.motion.generate import ActionSpec, generate
 from rgbddog.body.rotations import best_rotation, rotvec_to_matrix_torch
 from rgbddog.refine.config import FitConfig
-from rgbddog.refine.fit import PriorFitter, bad_frames, joint_weights
+from rgbddog.refine.fit import PriorFitter, adam, bad_frames, joint_weights
 
 CAM = (365.0, 365.0, 256.0, 212.0)
 
@@ -23,14 +23,13 @@ def test_rotations():
 
 
 def test_the_fits_adam_is_torchs():
-    """PriorFitter._adam writes torch.optim.Adam's update out (to spare a cold predict torch._dynamo's
+    """refine.fit.adam writes torch.optim.Adam's update out (to spare a cold predict torch._dynamo's
     import): the same steps on the same problem, with a tensor the loss does not use (no gradient)."""
     target = torch.linspace(-1.0, 2.0, 12).reshape(3, 4)
     start = [torch.zeros(3, 4), torch.ones(5), torch.full((2,), 0.5)]
     loss = lambda a, b: ((a - target) ** 2).sum(-1).abs() + (b ** 3).sum()
     ours = [x.clone().requires_grad_() for x in start]
-    fitter = type("Fitter", (), {"cfg": FitConfig(lr=0.05)})()
-    PriorFitter._adam(fitter, ours, lambda: loss(ours[0], ours[1]), 40)
+    adam(ours, lambda: loss(ours[0], ours[1]), 40, lr=0.05)
     theirs = [x.clone().requires_grad_() for x in start]
     opt = torch.optim.Adam(theirs, lr=0.05)
     for _ in range(40):

@@ -176,9 +176,8 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
     H_const[np.arange(n_rot), np.arange(n_rot)] += w.neutral
     i_active = active // 3                                                   # the joint of each free component
     desc_active = _DESC[i_active][None, :, :, None]                         # (1, n_rot, J, 1)
-    n_lim = 3 * J + n_rot                                                   # where the rows after the priors start
-    n_chain = n_lim + n_rot
-    n_sh = n_chain + len(C)
+    # where each of residual()'s parts ends, in its order: positions, stance, limits, chains, shoulders (floor)
+    part_ends = np.cumsum([3 * J, n_rot, n_rot, len(C), 6])
 
     def normal_equations(G, Pos, omega, r):
         """-> (J^T J, J^T r) of the residual's Jacobian (F, P, P), (F, P), from its varying rows and the
@@ -192,19 +191,20 @@ def solve_ik(offsets: np.ndarray, neutral_quats: np.ndarray, targets: np.ndarray
                          for j, m in zip(sh, moved_by_shoulder)], 1)        # (F, 2, 3, J, 3)
         Jpos = np.concatenate([d_rot, d_root_turn.reshape(F, 3, -1), d_root_pos.reshape(F, 3, -1),
                                d_sh.reshape(F, 6, -1)], 1).transpose(0, 2, 1)   # (F, 3J, P)
-        rows, res = [np.repeat(sw, 3, axis=1)[..., None] * Jpos], [r[:, :3 * J]]
+        r_pos, r_stance, r_lim, r_chain, r_sh, r_floor = np.split(r, part_ends, axis=1)
+        rows, res = [np.repeat(sw, 3, axis=1)[..., None] * Jpos], [r_pos]
         if floor:
             below = (Pos[..., 1] < 0).astype(float)
             rows.append(-np.sqrt(w.floor) * 100.0 * below[..., None] * Jpos[:, 1::3])
-            res.append(r[:, n_sh + 6:])
+            res.append(r_floor)
         Jv = np.concatenate(rows, 1)
         H = np.swapaxes(Jv, 1, 2) @ Jv + H_const
         g = np.einsum("frp,fr->fp", Jv, np.concatenate(res, 1))
         om = omega.reshape(F, -1)[:, active]
         sign = np.where(om < lo[active], -1.0, 0.0) + np.where(om > hi[active], 1.0, 0.0)
         H[:, np.arange(n_rot), np.arange(n_rot)] += w.limits * sign * sign
-        g[:, :n_rot] += (np.sqrt(w.neutral) * r[:, 3 * J:n_lim] + np.sqrt(w.limits) * sign * r[:, n_lim:n_chain])
-        g += r[:, n_chain:n_sh] @ (np.sqrt(w.chain) * C) + r[:, n_sh:n_sh + 6] @ S
+        g[:, :n_rot] += np.sqrt(w.neutral) * r_stance + np.sqrt(w.limits) * sign * r_lim
+        g += r_chain @ (np.sqrt(w.chain) * C) + r_sh @ S
         return H, g
 
     def apply(step, state):

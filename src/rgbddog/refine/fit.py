@@ -44,6 +44,28 @@ from .config import FitConfig
 SHOULDER_SLIDE_M = 0.03
 
 
+def adam(params: list, closure, iters: int, lr: float) -> None:
+    """`iters` steps of Adam on params (tensors with requires_grad) minimising closure().sum(), in place.
+    torch.optim.Adam's update with its defaults, written out (tests/refine/test_fit.py compares the two):
+    the first torch.optim optimizer of a process imports torch._dynamo, ~3.7 s of a cold predict's ~15 s
+    on a 2-core CPU. One step count for all params (torch counts per parameter with a gradient; every
+    parameter of the fit has one each step)."""
+    beta1, beta2, eps = 0.9, 0.999, 1e-8
+    moments = [(torch.zeros_like(p), torch.zeros_like(p)) for p in params]
+    for t in range(1, iters + 1):
+        for p in params:
+            p.grad = None
+        closure().sum().backward()
+        with torch.no_grad():
+            for p, (m, v) in zip(params, moments):
+                if p.grad is None:
+                    continue
+                m.lerp_(p.grad, 1 - beta1)
+                v.mul_(beta2).addcmul_(p.grad, p.grad, value=1 - beta2)
+                denom = (v.sqrt() / (1 - beta2 ** t) ** 0.5).add_(eps)
+                p.addcdiv_(m, denom, value=-lr / (1 - beta1 ** t))
+
+
 @dataclass(frozen=True)
 class FitResult:
     """Per frame (F): joints (F, 43, 3) camera frame m; local rotations (F, 43, 4) with quats[:, 0] the root's
@@ -164,26 +186,6 @@ class PriorFitter:
             loss = loss + self.cfg.temporal * torch.cat([step[:1] * 0, step])
         return loss
 
-    def _adam(self, params, closure, iters):
-        """`iters` steps of Adam on params (tensors with requires_grad) minimising closure().sum(). The
-        update of torch.optim.Adam with its defaults, written out (tests/refine/test_fit.py compares the
-        two): the first torch.optim optimizer of a process imports torch._dynamo, ~3.7 s of a cold
-        predict's ~15 s on a 2-core CPU."""
-        beta1, beta2, eps, lr = 0.9, 0.999, 1e-8, self.cfg.lr
-        moments = [(torch.zeros_like(p), torch.zeros_like(p)) for p in params]
-        for t in range(1, iters + 1):
-            for p in params:
-                p.grad = None
-            closure().sum().backward()
-            with torch.no_grad():
-                for p, (m, v) in zip(params, moments):
-                    if p.grad is None:
-                        continue
-                    m.lerp_(p.grad, 1 - beta1)
-                    v.mul_(beta2).addcmul_(p.grad, p.grad, value=1 - beta2)
-                    denom = (v.sqrt() / (1 - beta2 ** t) ** 0.5).add_(eps)
-                    p.addcdiv_(m, denom, value=-lr / (1 - beta1 ** t))
-
     def candidate_errors(self, target: np.ndarray, w: np.ndarray):
         """Stage 1's search: every k-means candidate posed by its best rotation about the predicted root
         (weighted Kabsch, translation fixed). -> (rotations (B, C, 3, 3), weighted mean errors (B, C) m)."""
@@ -221,7 +223,7 @@ class PriorFitter:
             def stage2():
                 R = R0 @ rotvec_to_matrix_torch(omega)
                 return self._loss(self.pose(self.dec.leaves_from_root(x_root), R, T)[0], target_t, uv_t, w_t, cam)
-            self._adam([x_root, omega], stage2, self.cfg.iters_root)
+            adam([x_root, omega], stage2, self.cfg.iters_root, self.cfg.lr)
             with torch.no_grad():
                 leaves = {k: v.clone() for k, v in self.dec.leaves_from_root(x_root).items()}
                 R0 = R0 @ rotvec_to_matrix_torch(omega)
@@ -242,7 +244,7 @@ class PriorFitter:
             if match is not None:
                 loss = loss + self.cfg.mesh_weight * self._mesh_term(transforms, *match)
             return loss
-        self._adam([*leaves.values(), omega, T, dt], stage3, iters)
+        adam([*leaves.values(), omega, T, dt], stage3, iters, self.cfg.lr)
         with torch.no_grad():
             R = R0 @ rotvec_to_matrix_torch(omega)
             joints, rot, trans, transforms = self.pose(leaves, R, T, dt)
